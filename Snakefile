@@ -1,0 +1,20 @@
+# hairlib: strand-based hair reconstruction (after Neural Haircut), one rule file per stage.
+# All computation lives in the installed package `hairlib`; rules only wire files together.
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/scene.smk"
+include: "workflow/rules/evaluate.smk"
+
+
+rule all:
+    input:
+        scenes=expand("results/{subject}/scene", subject=SUBJECT_IDS),
+        tables=TABLE_OUTPUTS,
+    default_target: True

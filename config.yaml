@@ -1,0 +1,25 @@
+# Default configuration of `make run`: three synthetic subjects generated on the fly, each
+# with ground truth, scored by the strand metrics. Every key and its default is documented
+# in workflow/schemas/config.schema.yaml; sizes come from the profile (hairlib/profiles.py).
+profile: preview        # test | preview | paper
+device: auto            # auto | cpu | cuda | cuda:N | mps
+subjects:
+  - id: synth_straight_medium
+    kind: synthetic
+    synthetic: {style: straight, length: medium, parting: left, seed: 1}
+  - id: synth_wavy_long
+    kind: synthetic
+    synthetic: {style: wavy, length: long, parting: center, hair_color: blonde, seed: 2}
+  - id: synth_curly_short
+    kind: synthetic
+    synthetic: {style: curly, length: short, parting: none, hair_color: black, seed: 3}
+# Real data: point `path` at your own folders, e.g.
+#  - id: h3ds_scene
+#    kind: h3ds
+#    path: /data/h3ds/1b2a8613401e42a8
+#  - id: studio
+#    kind: multiview
+#    path: /data/my_scene        # hairlib scene folder (docs/formats.md)
+evaluation:
+  baselines: [gt, gt_offset]
+  offset_mm: 2.5

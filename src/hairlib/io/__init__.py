@@ -1,0 +1,1 @@
+"""Readers and writers: scenes, cameras, images, meshes, strand files."""

@@ -1,0 +1,198 @@
+"""One entry point per workflow rule. ``workflow/scripts/*.py`` unpack Snakemake's objects and
+call exactly one of these; the command line (``hairlib.cli``) calls the same functions."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+log = logging.getLogger("hairlib")
+
+
+def setup_logging(log_path: str | Path | None = None, level: int = logging.INFO) -> None:
+    """Log to stderr and, when given, to ``log_path`` (Snakemake's ``log:`` file)."""
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_path:
+        Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+        handlers.append(logging.FileHandler(log_path, mode="w"))
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", handlers=handlers,
+                        force=True)
+
+
+def _atomic_dir(out_dir: Path):
+    """A temporary sibling folder that replaces ``out_dir`` only once it is complete."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+
+
+def _commit_dir(tmp: Path, out_dir: Path) -> None:
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    tmp.rename(out_dir)
+
+
+def synthetic_subject(out_dir: str | Path, settings: dict[str, Any], *, layout: str = "scene") -> Path:
+    """Rule ``synthetic_subject``: generate a subject with ground truth into ``out_dir``.
+
+    Args:
+        settings: keys of :class:`hairlib.synth.subject.SyntheticSubjectConfig` (profile sizes
+            already resolved by the workflow).
+        layout: "scene" (hairlib scene folder) or "h3ds" (the H3DS layout, millimetres).
+    """
+    from .synth.subject import SyntheticSubjectConfig, generate_subject
+
+    fields = SyntheticSubjectConfig.__dataclass_fields__
+    unknown = sorted(set(settings) - set(fields))
+    if unknown:
+        raise ValueError(f"synthetic subject settings: unknown key(s) {unknown}; known: {sorted(fields)}")
+    cfg = SyntheticSubjectConfig(**settings)
+    out_dir = Path(out_dir)
+    tmp = _atomic_dir(out_dir)
+    try:
+        generate_subject(tmp, cfg, layout=layout)
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    log.info("synthetic subject written to %s", out_dir)
+    return out_dir
+
+
+def import_scene(source: str | Path, kind: str, out_dir: str | Path) -> Path:
+    """Rule ``import_scene``: validate a 'multiview' scene folder or convert an 'h3ds' one into
+    hairlib's scene folder (metres, NeuS cameras, PNG images) at ``out_dir``."""
+    from .io.h3ds import load_h3ds
+    from .io.images import read_image, read_mask
+    from .io.scene import load_scene, write_scene
+
+    source, out_dir = Path(source), Path(out_dir)
+    if kind == "multiview":
+        scene = load_scene(source)
+    elif kind == "h3ds":
+        scene = load_h3ds(source)
+    else:
+        raise ValueError(f"import_scene: kind {kind!r} cannot be imported (expected 'multiview' or 'h3ds')")
+    log.info("read %s scene %s: %d views", kind, source, scene.num_views)
+    tmp = _atomic_dir(out_dir)
+    try:
+        images = [read_image(p) for p in scene.image_paths]
+        hair = [read_mask(p) for p in scene.hair_mask_paths] if scene.hair_mask_paths else None
+        bust = [read_mask(p) for p in scene.bust_mask_paths] if scene.bust_mask_paths else None
+        meta = {"source": str(source), "kind": kind, "units": "m"}
+        write_scene(tmp, images=images, cameras=scene.cameras, hair_masks=hair, bust_masks=bust,
+                    scale_mat=scene.scale_mat, meta=meta)
+        person = scene.meta.get("person_mask_paths")
+        if person:
+            (tmp / "masks" / "person").mkdir(parents=True, exist_ok=True)
+            from .io.images import write_mask
+
+            for name, p in zip(scene.names, person):
+                write_mask(tmp / "masks" / "person" / f"{int(name):03d}.png" if name.isdigit() else
+                           tmp / "masks" / "person" / f"{name}.png", read_mask(p))
+        gt_dir = tmp / "gt"
+        for src in (scene.gt_strands, scene.gt_bust):
+            if src is not None:
+                gt_dir.mkdir(exist_ok=True)
+                shutil.copy2(src, gt_dir / Path(src).name)
+        h3 = scene.meta.get("h3ds")
+        if h3 and h3.get("head_mesh"):
+            gt_dir.mkdir(exist_ok=True)
+            from .io.meshes import read_mesh, write_mesh
+
+            mesh = read_mesh(h3["head_mesh"])
+            write_mesh(gt_dir / "scan.obj", np.asarray(mesh.vertices) / 1000.0, np.asarray(mesh.faces))
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out_dir
+
+
+def find_gt_strands(scene_dir: str | Path) -> Path:
+    """The ground-truth strands file of a scene folder (``gt/strands.<ext>``)."""
+    from .io.strands import SUPPORTED_EXTENSIONS
+
+    gt = Path(scene_dir) / "gt"
+    for ext in SUPPORTED_EXTENSIONS:
+        if (gt / f"strands{ext}").is_file():
+            return gt / f"strands{ext}"
+    raise ValueError(f"{gt}: no ground-truth strands file (gt/strands.<ext> with ext in {list(SUPPORTED_EXTENSIONS)})")
+
+
+def baseline(scene_dir: str | Path, method: str, out: str | Path, *, offset_mm: float = 2.5,
+             direction: Sequence[float] = (1.0, 0.0, 0.0)) -> Path:
+    """Rule ``baseline``: reference predictions that need no reconstruction.
+
+    'gt' is the ground truth itself (upper bound: 100 at every threshold); 'gt_offset' is the
+    ground truth moved rigidly by ``offset_mm`` along ``direction`` (a known degradation: with
+    2.5 mm it scores 0 at 2 mm and 100 at 3 and 4 mm).
+    """
+    from .io.strands import read_strands, write_strands
+    from .io.strandset import StrandSet
+
+    gt = read_strands(find_gt_strands(scene_dir))
+    if method == "gt":
+        pred = gt
+    elif method == "gt_offset":
+        d = np.asarray(direction, dtype=np.float64)
+        if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
+            raise ValueError(f"config key 'evaluation.offset_direction': {list(direction)} is not a non-zero 3-vector")
+        shift = (d / np.linalg.norm(d) * offset_mm / 1000.0).astype(np.float32)
+        pred = StrandSet(gt.points + shift, gt.counts, gt.thickness, gt.transparency, gt.colors,
+                         info=f"ground truth moved {offset_mm} mm")
+    else:
+        raise ValueError(f"baseline: unknown method {method!r} (expected 'gt' or 'gt_offset')")
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
+    write_strands(tmp, pred)
+    tmp.replace(out)
+    log.info("baseline %s: %d strands -> %s", method, pred.num_strands, out)
+    return out
+
+
+def evaluate(pred_path: str | Path, gt_path: str | Path, subject: str, method: str, out_csv: str | Path,
+             settings: dict[str, Any] | None = None):
+    """Rule ``evaluate_strands``: precision / recall / F-score and Chamfer of one prediction.
+
+    ``gt_path`` may be a strands file or a scene folder holding ``gt/strands.*``.
+    Returns the tidy table it wrote.
+    """
+    from .io.strands import read_strands
+    from .metrics.strands import StrandMetricConfig, evaluate_strands
+
+    gt_path = Path(gt_path)
+    if gt_path.is_dir():
+        gt_path = find_gt_strands(gt_path)
+    s = dict(settings or {})
+    cfg = StrandMetricConfig(
+        num_points=int(s.get("num_points", 100)),
+        thresholds=tuple(tuple(map(float, t)) for t in s.get("thresholds", ((2, 20), (3, 30), (4, 40)))),
+        max_strands=s.get("max_strands", 50000),
+        seed=int(s.get("seed", 0)),
+    )
+    pred, gt = read_strands(pred_path), read_strands(gt_path)
+    log.info("evaluating %s (%d strands) against %s (%d strands)", pred_path, pred.num_strands, gt_path, gt.num_strands)
+    df = evaluate_strands(pred, gt, subject=subject, method=method, config=cfg)
+    out_csv = Path(out_csv)
+    out_csv.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_csv.with_suffix(".tmp.csv")
+    df.to_csv(tmp, index=False, float_format="%.4f")
+    tmp.replace(out_csv)
+    log.info("\n%s", df.to_string(index=False))
+    return df
+
+
+def tables(csvs: Sequence[str | Path], out_csv: str | Path, out_md: str | Path, out_tex: str | Path) -> None:
+    """Rule ``tables``: the tidy table across subjects and methods, and its paper-layout renders."""
+    from .metrics.tables import write_tables
+
+    write_tables([Path(c) for c in csvs], Path(out_csv), Path(out_md), Path(out_tex))
+    log.info("tables written: %s, %s, %s", out_csv, out_md, out_tex)

@@ -1,0 +1,92 @@
+"""The Snakemake workflow end to end on the `test` profile, and config validation."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
+
+
+def _run(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir), "--cores", "2", *args]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=900, cwd=workdir)
+    if check and p.returncode != 0:
+        raise AssertionError(f"snakemake failed ({p.returncode}):\n{p.stdout[-4000:]}\n{p.stderr[-4000:]}")
+    return p
+
+
+def _write_config(workdir: Path, cfg: dict) -> None:
+    (workdir / "config.yaml").write_text(yaml.safe_dump(cfg))
+
+
+@pytest.mark.slow
+def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
+    cfg = {
+        "profile": "test",
+        "device": "cpu",
+        "subjects": [{"id": "s1", "kind": "synthetic", "synthetic": {"style": "wavy", "length": "short", "seed": 5}}],
+        "evaluation": {"baselines": ["gt", "gt_offset"], "offset_mm": 2.5},
+    }
+    _write_config(tmp_path, cfg)
+    _run(tmp_path)
+    table = pd.read_csv(tmp_path / "results/tables/strands.csv")
+    assert list(table.columns[:7]) == ["subject", "method", "d_mm", "a_deg", "precision", "recall", "fscore"]
+    gt = table[table.method == "gt"].set_index("d_mm")
+    off = table[table.method == "gt_offset"].set_index("d_mm")
+    assert (gt[["precision", "recall", "fscore"]] > 99.99).all().all()
+    # a rigid 2.5 mm move: nothing within 2 mm, everything within 3 and 4 mm
+    assert off.loc[2.0, "fscore"] < 0.01
+    assert off.loc[3.0, "fscore"] > 99.99 and off.loc[4.0, "fscore"] > 99.99
+    assert abs(off["chamfer_mm"].iloc[0] - 2.5) < 0.05
+    for rule in ("synthetic_subject", "baseline", "evaluate_strands", "tables"):
+        assert any((tmp_path / "logs" / rule).iterdir()), rule
+        assert any((tmp_path / "benchmarks" / rule).iterdir()), rule
+    assert "2/20" in (tmp_path / "results/tables/strands.md").read_text()
+
+    # nothing to do on a second run
+    p = _run(tmp_path, "-n")
+    assert "Nothing to be done" in p.stdout + p.stderr
+    # a changed parameter reruns the evaluation of the offset baseline and what follows it
+    cfg["evaluation"]["offset_mm"] = 5.0
+    _write_config(tmp_path, cfg)
+    p = _run(tmp_path, "-n")
+    out = p.stdout + p.stderr
+    assert "rule baseline" in out and "rule synthetic_subject" not in out
+    assert "gt_offset" in out
+
+
+@pytest.mark.parametrize(
+    "patch, key",
+    [
+        ({"profile": "fast"}, "profile"),
+        ({"colour": "red"}, "colour"),
+        ({"subjects": [{"id": "a", "kind": "synthetic", "synthetic": {"style": "frizzy"}}]}, "frizzy"),
+        ({"subjects": [{"id": "a", "kind": "h3ds"}]}, "path"),
+        ({"subjects": [{"id": "a", "kind": "h3ds", "path": "/no/such/folder"}]}, "/no/such/folder"),
+        ({"subjects": [{"id": "a", "kind": "synthetic"}, {"id": "a", "kind": "synthetic"}]}, "duplicate"),
+    ],
+)
+def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, key: str) -> None:
+    cfg = {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}]}
+    cfg.update(patch)
+    _write_config(tmp_path, cfg)
+    p = _run(tmp_path, "-n", check=False)
+    assert p.returncode != 0
+    assert key in p.stdout + p.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_dry_run_lists_the_dag(tmp_path: Path) -> None:
+    _write_config(tmp_path, {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}]})
+    out = _run(tmp_path, "-n").stdout
+    for rule in ("synthetic_subject", "baseline", "evaluate_strands", "tables"):
+        assert rule in out

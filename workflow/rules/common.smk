@@ -1,0 +1,73 @@
+# Shared helpers: config validation, the subject table, profile sizes, code fingerprints.
+import os
+from pathlib import Path
+
+from snakemake.utils import validate
+
+from hairlib.profiles import resolve as resolve_profile
+from hairlib.provenance import code_hash
+
+
+validate(config, schema="../schemas/config.schema.yaml", set_default=True)
+
+PROFILE = config["profile"]
+SUBJECTS = {s["id"]: s for s in config["subjects"]}
+if len(SUBJECTS) != len(config["subjects"]):
+    ids = [s["id"] for s in config["subjects"]]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    raise ValueError(f"config key 'subjects': duplicate id(s) {dup}")
+for _sid, _s in SUBJECTS.items():
+    if _s["kind"] == "synthetic":
+        if "path" in _s:
+            raise ValueError(f"config key 'subjects[{_sid}].path': synthetic subjects are generated, give 'synthetic' settings instead")
+    else:
+        if "path" not in _s:
+            raise ValueError(f"config key 'subjects[{_sid}].path' is required for kind '{_s['kind']}'")
+        if "synthetic" in _s:
+            raise ValueError(f"config key 'subjects[{_sid}].synthetic' only applies to kind 'synthetic', not '{_s['kind']}'")
+        if not os.path.exists(_s["path"]):
+            raise ValueError(f"config key 'subjects[{_sid}].path': {_s['path']!r} does not exist")
+SUBJECT_IDS = list(SUBJECTS)
+EVAL = config["evaluation"]
+
+
+def ids_of_kind(*kinds):
+    return [sid for sid, s in SUBJECTS.items() if s["kind"] in kinds]
+
+
+def wildcard_regex(values):
+    """A regex matching exactly these wildcard values (never matching when empty)."""
+    import re
+
+    return "|".join(re.escape(v) for v in values) if values else "(?!x)x"
+
+
+def has_ground_truth(sid):
+    """Subjects whose scene will carry gt/strands.*: synthetic ones, and multiview folders that ship it."""
+    s = SUBJECTS[sid]
+    if s["kind"] == "synthetic":
+        return True
+    if s["kind"] == "multiview":
+        gt = Path(s["path"]) / "gt"
+        return gt.is_dir() and any(p.stem == "strands" for p in gt.iterdir())
+    return False
+
+
+def synthetic_settings(wildcards):
+    s = SUBJECTS[wildcards.subject]
+    settings = resolve_profile(PROFILE, "synthetic", s.get("synthetic", {}))
+    settings["seed"] = int(settings.get("seed", 0)) + int(config["seed"])
+    return settings
+
+
+def evaluation_settings():
+    out = resolve_profile(PROFILE, "evaluation", {k: EVAL.get(k) for k in ("max_strands",)})
+    out.update(thresholds=[list(map(float, t)) for t in EVAL["thresholds"]], num_points=EVAL["num_points"])
+    return out
+
+
+EVAL_METHODS = list(EVAL["baselines"])  # reconstruction methods join this list as their stages land
+EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if has_ground_truth(sid)]
+TABLE_OUTPUTS = (
+    expand("results/tables/strands.{ext}", ext=["csv", "md", "tex"]) if EVAL_SUBJECTS and EVAL_METHODS else []
+)

@@ -1,0 +1,69 @@
+# Strand metrics against ground truth, and the tables across subjects and methods.
+
+
+rule baseline:
+    input:
+        scene="results/{subject}/scene",
+    output:
+        strands="results/{subject}/baselines/{method}/strands.hair",
+    params:
+        offset_mm=lambda wc: EVAL["offset_mm"] if wc.method == "gt_offset" else 0.0,
+        direction=lambda wc: EVAL["offset_direction"] if wc.method == "gt_offset" else [1.0, 0.0, 0.0],
+        code=code_hash("io", "metrics"),
+    log:
+        "logs/baseline/{subject}_{method}.log",
+    benchmark:
+        "benchmarks/baseline/{subject}_{method}.tsv"
+    wildcard_constraints:
+        method=wildcard_regex(["gt", "gt_offset"]),
+    threads: 1
+    resources:
+        mem_mb=2000,
+    script:
+        "../scripts/baseline.py"
+
+
+def predicted_strands(wildcards):
+    if wildcards.method in ("gt", "gt_offset"):
+        return f"results/{wildcards.subject}/baselines/{wildcards.method}/strands.hair"
+    return f"results/{wildcards.subject}/fine/{wildcards.method}/strands.hair"
+
+
+rule evaluate_strands:
+    input:
+        pred=predicted_strands,
+        scene="results/{subject}/scene",
+    output:
+        csv="results/{subject}/eval/{method}.csv",
+    params:
+        settings=evaluation_settings(),
+        code=code_hash("io", "metrics"),
+    log:
+        "logs/evaluate_strands/{subject}_{method}.log",
+    benchmark:
+        "benchmarks/evaluate_strands/{subject}_{method}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=8000,
+    script:
+        "../scripts/evaluate_strands.py"
+
+
+rule tables:
+    input:
+        csvs=expand("results/{subject}/eval/{method}.csv", subject=EVAL_SUBJECTS, method=EVAL_METHODS),
+    output:
+        csv="results/tables/strands.csv",
+        md="results/tables/strands.md",
+        tex="results/tables/strands.tex",
+    params:
+        code=code_hash("metrics"),
+    log:
+        "logs/tables/all.log",
+    benchmark:
+        "benchmarks/tables/all.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+    script:
+        "../scripts/tables.py"

@@ -1,0 +1,165 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >
+  Configuration of the hairlib workflow. Every key has its default here and only here;
+  sizes that depend on the profile (views, resolution, strands, iterations) come from
+  the profile table in hairlib.profiles and can be overridden per subject.
+type: object
+additionalProperties: false
+properties:
+  profile:
+    description: >
+      Size profile for every stage: 'test' (seconds per stage, for CI), 'preview'
+      (minutes per stage on a 2-core CPU), 'paper' (the paper's settings, for a GPU).
+    type: string
+    enum: [test, preview, paper]
+    default: preview
+  device:
+    description: >
+      Torch device for the learning stages: 'auto' (CUDA if available, else CPU), 'cpu',
+      'cuda', 'cuda:N' or 'mps'. Nothing in the workflow hard-codes a device.
+    type: string
+    pattern: "^(auto|cpu|mps|cuda(:[0-9]+)?)$"
+    default: auto
+  seed:
+    description: Global seed added to every per-subject seed that a stage derives.
+    type: integer
+    minimum: 0
+    default: 0
+  subjects:
+    description: The subjects to process, one entry each.
+    type: array
+    minItems: 1
+    items:
+      type: object
+      additionalProperties: false
+      required: [id, kind]
+      properties:
+        id:
+          description: Unique subject name; used in every output path (letters, digits, '_' and '-').
+          type: string
+          pattern: "^[A-Za-z0-9][A-Za-z0-9_-]*$"
+        kind:
+          description: >
+            Input type: 'synthetic' (generated on the fly with ground truth), 'multiview'
+            (a scene folder in hairlib's format), 'h3ds' (an H3DS scene folder, read as is),
+            'video' (a phone video or a folder of frames; needs issue #4's frames and colmap stages).
+          type: string
+          enum: [synthetic, multiview, h3ds, video]
+        path:
+          description: Input folder or file for 'multiview', 'h3ds' and 'video' subjects (absolute, or relative to the working directory).
+          type: string
+        synthetic:
+          description: Generator settings for 'synthetic' subjects; unset keys come from the profile.
+          type: object
+          additionalProperties: false
+          properties:
+            style:
+              description: Hairstyle curl class.
+              type: string
+              enum: [straight, wavy, curly]
+              default: straight
+            length:
+              description: Hairstyle length class (short about 4-10 cm, medium 12-25 cm, long 28-45 cm).
+              type: string
+              enum: [short, medium, long]
+              default: medium
+            parting:
+              description: Where the hair parts.
+              type: string
+              enum: [none, center, left, right]
+              default: left
+            num_strands:
+              description: Ground-truth strands (1,000 to 50,000); default from the profile.
+              type: integer
+              minimum: 1000
+              maximum: 50000
+            num_views:
+              description: Rendered views; default from the profile.
+              type: integer
+              minimum: 2
+              maximum: 200
+            width:
+              description: Image width in pixels (64 to 2048); default from the profile.
+              type: integer
+              minimum: 64
+              maximum: 2048
+            height:
+              description: Image height in pixels (64 to 2048); default from the profile.
+              type: integer
+              minimum: 64
+              maximum: 2048
+            spp:
+              description: Samples per pixel of the RGB render; default from the profile.
+              type: integer
+              minimum: 1
+              maximum: 1024
+            rig:
+              description: Camera layout ('mixed' = ring at head height + elevated ring + top views).
+              type: string
+              enum: [mixed, ring, elevated, top]
+              default: mixed
+            hair_color:
+              description: Hair colour preset of the renderer.
+              type: string
+              enum: [black, brown, blonde, red]
+              default: brown
+            shape_std:
+              description: Standard deviation of the random head-shape coefficients (0 = template head).
+              type: number
+              minimum: 0
+              maximum: 3
+              default: 1.0
+            seed:
+              description: Generator seed (hairstyle, head shape, lights); added to the global seed.
+              type: integer
+              minimum: 0
+              default: 0
+  evaluation:
+    description: How strands are scored against ground truth.
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      baselines:
+        description: >
+          Reference methods that need no reconstruction, evaluated for every subject with
+          ground truth: 'gt' (the ground truth itself, the metric's upper bound) and
+          'gt_offset' (the ground truth moved rigidly by offset_mm, a known degradation).
+        type: array
+        items:
+          type: string
+          enum: [gt, gt_offset]
+        uniqueItems: true
+        default: [gt, gt_offset]
+      offset_mm:
+        description: Length of the rigid offset of the 'gt_offset' baseline, millimetres.
+        type: number
+        exclusiveMinimum: 0
+        default: 2.5
+      offset_direction:
+        description: Direction of the 'gt_offset' move in the subject's frame (normalised).
+        type: array
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        default: [1.0, 0.0, 0.0]
+      thresholds:
+        description: Distance (mm) / angle (degrees) pairs of the precision, recall and F-score table.
+        type: array
+        minItems: 1
+        items:
+          type: array
+          items: {type: number, exclusiveMinimum: 0}
+          minItems: 2
+          maxItems: 2
+        default: [[2, 20], [3, 30], [4, 40]]
+      num_points:
+        description: Points per strand after arc-length resampling of both sides.
+        type: integer
+        minimum: 2
+        default: 100
+      max_strands:
+        description: Strands per side at most (a seeded random subset above it); default from the profile.
+        type: integer
+        minimum: 1
+required: [subjects]

@@ -1,0 +1,5 @@
+"""Rule tables: collect every evaluation CSV into the result tables."""
+from hairlib.pipeline import setup_logging, tables
+
+setup_logging(snakemake.log[0])
+tables(list(snakemake.input.csvs), snakemake.output.csv, snakemake.output.md, snakemake.output.tex)

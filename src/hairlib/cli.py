@@ -51,9 +51,12 @@ def _cmd_metrics(a: argparse.Namespace) -> int:
 
 def _cmd_convert(a: argparse.Namespace) -> int:
     from .io.strands import read_strands, write_strands
-    from .io.strandset import resample_strands
+    from .io.strandset import StrandSet, resample_strands
 
     s = read_strands(a.input)
+    if a.scale != 1.0:
+        s = StrandSet(s.points * a.scale, s.counts, None if s.thickness is None else s.thickness * a.scale,
+                      s.transparency, s.colors, s.info)
     if a.points:
         s = resample_strands(s, a.points)
     write_strands(a.output, s)
@@ -123,6 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("input", type=Path)
     c.add_argument("output", type=Path, help=".hair .data .ply .npz .obj .usd .usda .usdc")
     c.add_argument("--points", type=int, default=None, help="arc-length resample to this many points per strand")
+    c.add_argument("--scale", type=float, default=1.0,
+                   help="multiply coordinates (and thickness), e.g. 0.01 for a model in centimetres")
     c.set_defaults(func=_cmd_convert)
 
     i = sub.add_parser("info", help="describe a strands file or a scene folder")

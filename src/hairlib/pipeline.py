@@ -85,17 +85,10 @@ def import_scene(source: str | Path, kind: str, out_dir: str | Path) -> Path:
         images = [read_image(p) for p in scene.image_paths]
         hair = [read_mask(p) for p in scene.hair_mask_paths] if scene.hair_mask_paths else None
         bust = [read_mask(p) for p in scene.bust_mask_paths] if scene.bust_mask_paths else None
+        person = [read_mask(p) for p in scene.meta["person_mask_paths"]] if scene.meta.get("person_mask_paths") else None
         meta = {"source": str(source), "kind": kind, "units": "m"}
         write_scene(tmp, images=images, cameras=scene.cameras, hair_masks=hair, bust_masks=bust,
-                    scale_mat=scene.scale_mat, meta=meta)
-        person = scene.meta.get("person_mask_paths")
-        if person:
-            (tmp / "masks" / "person").mkdir(parents=True, exist_ok=True)
-            from .io.images import write_mask
-
-            for name, p in zip(scene.names, person):
-                write_mask(tmp / "masks" / "person" / f"{int(name):03d}.png" if name.isdigit() else
-                           tmp / "masks" / "person" / f"{name}.png", read_mask(p))
+                    person_masks=person, scale_mat=scene.scale_mat, meta=meta, overwrite=True)
         gt_dir = tmp / "gt"
         for src in (scene.gt_strands, scene.gt_bust):
             if src is not None:

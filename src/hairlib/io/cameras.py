@@ -26,7 +26,9 @@ _WORLD_KEY = re.compile(r"^world_mat_(\d+)$")
 _SCALE_KEY = re.compile(r"^scale_mat_(\d+)$")
 
 
-def decompose_projection(P: np.ndarray, *, where: str = "decompose_projection") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decompose_projection(
+    P: np.ndarray, *, where: str = "decompose_projection"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split a projection matrix into intrinsics and pose, P ~ K [R | t].
 
     RQ decomposition of the left 3x3 block M = s K R, with the signs fixed so that the focal
@@ -53,7 +55,8 @@ def decompose_projection(P: np.ndarray, *, where: str = "decompose_projection") 
     scale = float(np.linalg.norm(M))
     det = float(np.linalg.det(M))
     if scale == 0.0 or abs(det) <= 1e-12 * scale**3 or np.linalg.matrix_rank(P) < 3:
-        raise ValueError(f"{where}: projection matrix is singular (det of left 3x3 = {det:.3g}, rank {np.linalg.matrix_rank(P)})")
+        rank = np.linalg.matrix_rank(P)
+        raise ValueError(f"{where}: projection matrix is singular (det of left 3x3 = {det:.3g}, rank {rank})")
     Kq, Rq = scipy.linalg.rq(M)
     D = np.diag(np.where(np.diag(Kq) < 0, -1.0, 1.0))
     Kq, Rq = Kq @ D, D @ Rq  # D @ D = I, so M = Kq Rq still holds, now with diag(Kq) > 0
@@ -153,7 +156,8 @@ def read_cameras_npz(
         raise ValueError(f"{path}: num_views must be >= 1, got {num_views}")
     missing = [i for i in range(num_views) if i not in found]
     if missing:
-        raise ValueError(f"{path}: missing key world_mat_{missing[0]} ({len(missing)} of {num_views} views have no camera)")
+        raise ValueError(f"{path}: missing key world_mat_{missing[0]} "
+                         f"({len(missing)} of {num_views} views have no camera)")
     extra = [i for i in found if i >= num_views]
     if extra:
         raise ValueError(f"{path}: extra views: key world_mat_{extra[0]} but only {num_views} views expected")
@@ -249,7 +253,8 @@ def check_camera(cam: Camera, where: str) -> None:
     if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
         raise ValueError(f"{where}: camera has non-finite entries")
     if K[0, 0] <= 0 or K[1, 1] <= 0 or abs(K[2, 2] - 1) > 1e-9 or np.any(np.abs(K[[1, 2, 2], [0, 0, 1]]) > 1e-9):
-        raise ValueError(f"{where}: K must be upper-triangular with positive focal lengths and K[2,2] = 1, got {K.tolist()}")
+        raise ValueError(f"{where}: K must be upper-triangular with positive focal lengths and K[2,2] = 1, "
+                         f"got {K.tolist()}")
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise ValueError(f"{where}: R is not a rotation (orthonormal, det +1)")
     if int(cam.width) < 1 or int(cam.height) < 1:

@@ -15,28 +15,89 @@ import trimesh
 def read_mesh(path: str | Path) -> trimesh.Trimesh:
     """Read a triangle mesh without any processing (no merging, no reordering).
 
+    OBJ files are parsed here (``v`` lines in file order, polygons fan-triangulated, negative
+    indices resolved) so vertex indices always match the file; other formats (PLY, STL, OFF)
+    go through ``trimesh.load(process=False, maintain_order=True)``.
+
     Args:
-        path: OBJ / PLY / STL / OFF file; units are those of the file.
+        path: mesh file; units are those of the file.
     Returns:
-        trimesh.Trimesh with vertices in file order; per-vertex UVs, when the file has them
-        aligned with the vertices, are in ``mesh.visual.uv``.
+        trimesh.Trimesh with vertices in file order. For an OBJ whose ``vt`` lines align
+        with its ``v`` lines (as :func:`write_mesh` writes them), ``mesh.visual.uv`` holds
+        the (V, 2) per-vertex UVs.
     Raises:
-        ValueError naming the file: missing, unreadable, not a single mesh, no faces,
-        non-finite vertices.
+        ValueError naming the file (and line for OBJ): missing, unreadable, not a single
+        mesh, no faces, non-finite vertices, face index out of range.
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: mesh file not found")
-    try:
-        mesh = trimesh.load(str(path), process=False, maintain_order=True, force="mesh")
-    except Exception as e:  # noqa: BLE001 - any parser failure means a bad file
-        raise ValueError(f"{path}: unreadable mesh ({e})") from e
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise ValueError(f"{path}: expected a single triangle mesh, got {type(mesh).__name__}")
+    if path.suffix.lower() == ".obj":
+        mesh = _read_obj(path)
+    else:
+        try:
+            mesh = trimesh.load(str(path), process=False, maintain_order=True, force="mesh")
+        except Exception as e:  # noqa: BLE001 - any parser failure means a bad file
+            raise ValueError(f"{path}: unreadable mesh ({e})") from e
+        if not isinstance(mesh, trimesh.Trimesh):
+            raise ValueError(f"{path}: expected a single triangle mesh, got {type(mesh).__name__}")
     if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
         raise ValueError(f"{path}: mesh has {len(mesh.vertices)} vertices and {len(mesh.faces)} faces")
     if not np.all(np.isfinite(mesh.vertices)):
         raise ValueError(f"{path}: mesh has non-finite vertex coordinates")
+    return mesh
+
+
+def _read_obj(path: Path) -> trimesh.Trimesh:
+    verts: list[list[str]] = []
+    tex: list[list[str]] = []
+    faces: list[tuple[int, int, int]] = []
+    aligned = True  # every corner's vt index equals its v index
+    try:
+        lines = path.read_text(errors="strict").splitlines()
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text OBJ file (byte offset {e.start})") from e
+
+    def resolve(tok: str, n: int, k: int) -> int:
+        i = int(tok)
+        i = n + i if i < 0 else i - 1
+        if not 0 <= i < n:
+            raise ValueError(f"{path}: line {k}: index {tok} out of range (1..{n})")
+        return i
+
+    for k, line in enumerate(lines, start=1):
+        parts = line.split()
+        if not parts:
+            continue
+        try:
+            if parts[0] == "v":
+                if len(parts) < 4:
+                    raise ValueError
+                verts.append(parts[1:4])
+            elif parts[0] == "vt":
+                tex.append((parts[1:3] + ["0"])[:2])
+            elif parts[0] == "f":
+                corners = [c.split("/") for c in parts[1:]]
+                if len(corners) < 3:
+                    raise ValueError
+                vi = [resolve(c[0], len(verts), k) for c in corners]
+                for c, i in zip(corners, vi):
+                    if len(c) < 2 or not c[1] or resolve(c[1], len(tex), k) != i:
+                        aligned = False
+                faces += [(vi[0], vi[j], vi[j + 1]) for j in range(1, len(vi) - 1)]
+        except ValueError as e:
+            if str(e).startswith(str(path)):
+                raise
+            raise ValueError(f"{path}: line {k}: malformed {parts[0]!r} record: {line!r}") from None
+    try:
+        v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
+        t = np.asarray(tex, dtype=np.float64).reshape(-1, 2)
+    except ValueError as e:
+        raise ValueError(f"{path}: non-numeric vertex or texture coordinate ({e})") from e
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    mesh = trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
+    if aligned and len(t) == len(v) and len(f):
+        mesh.visual = trimesh.visual.TextureVisuals(uv=t)
     return mesh
 
 

@@ -132,6 +132,8 @@ def resample_strands(strands: StrandSet, num_points: int = 100) -> StrandSet:
 
     Per-point attributes are dropped (they no longer align with the new points).
     """
+    if num_points < 2:
+        raise ValueError(f"resample_strands: num_points must be >= 2, got {num_points}")
     if strands.num_strands == 0:
         return StrandSet(np.zeros((0, 3), np.float32), np.zeros(0, np.int64), info=strands.info)
     if strands.is_uniform and int(strands.counts[0]) > 1:

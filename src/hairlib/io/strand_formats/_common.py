@@ -57,7 +57,7 @@ class BinaryCursor:
             )
 
 
-def chain_segments(edges: np.ndarray, num_vertices: int, where: str) -> list[np.ndarray]:
+def chain_segments(edges: np.ndarray, num_vertices: int, where: str) -> list[tuple[int, np.ndarray]]:
     """Recover polylines from segments (vertex-index pairs), e.g. PLY ``edge`` or OBJ 2-index ``l``.
 
     Every connected component must be a simple open chain (vertex degree <= 2, no cycle).
@@ -69,8 +69,8 @@ def chain_segments(edges: np.ndarray, num_vertices: int, where: str) -> list[np.
         num_vertices: number of vertices V.
         where: "file: element" text used in error messages.
     Returns:
-        Chains as int64 arrays of vertex indices, in the order of each chain's first segment.
-        Vertices in no segment are not returned.
+        (index of the chain's first segment in ``edges``, int64 vertex indices root to tip)
+        per chain, ordered by that first segment. Vertices in no segment are not returned.
     """
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     if edges.size == 0:
@@ -123,7 +123,7 @@ def chain_segments(edges: np.ndarray, num_vertices: int, where: str) -> list[np.
     if left.size:
         raise StrandFormatError(f"{where}: the segments through vertex {int(left[0])} form a closed loop, not a strand")
     chains.sort(key=lambda c: c[0])
-    return [c[1] for c in chains]
+    return chains
 
 
 def strands_from_index_lists(points: np.ndarray, chains: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

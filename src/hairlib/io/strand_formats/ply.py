@@ -51,6 +51,8 @@ def _parse_header(data: bytes, path: Path) -> tuple[str, list[_Element], int, in
             fmt = tok[1]
         elif tok[0] == "element" and len(tok) == 3 and tok[2].isdigit():
             elements.append(_Element(tok[1], int(tok[2])))
+        elif tok[0] == "property" and elements and tok[-1] in [p[0] for p in elements[-1].props]:
+            raise StrandFormatError(f"{path}: line {no}: duplicate property {tok[-1]!r} in element '{elements[-1].name}'")
         elif tok[0] == "property" and elements and len(tok) == 3 and tok[1] in PLY_TYPES:
             elements[-1].props.append((tok[2], PLY_TYPES[tok[1]], None))
         elif (tok[0] == "property" and elements and len(tok) == 5 and tok[1] == "list"
@@ -211,14 +213,14 @@ def _strands_from_edges(pts: np.ndarray, colors: np.ndarray | None, edges: np.nd
         bad = int(np.nonzero((edges < 0).any(1) | (edges >= nv).any(1))[0][0])
         raise StrandFormatError(f"{where}: edge {bad} = {edges[bad].tolist()} refers to a vertex outside 0..{nv - 1}")
     a = edges[:, 0]
-    if np.all(edges[:, 1] == a + 1) and np.unique(a).size == a.size:
+    if np.all(edges[:, 1] == a + 1) and (a.size == 0 or np.bincount(a).max() == 1):
         # fast path: every strand is a run of consecutive vertices (what write_ply_strands writes)
         linked = np.zeros(max(nv - 1, 0), dtype=bool)
         linked[a] = True
         starts = np.concatenate([[0], np.nonzero(~linked)[0] + 1]) if nv else np.zeros(0, np.int64)
         counts = np.diff(np.concatenate([starts, [nv]]))
         return StrandSet(pts, counts, colors=colors)
-    chains = chain_segments(edges, nv, where)
+    chains = [c for _, c in chain_segments(edges, nv, where)]
     used = np.zeros(nv, dtype=bool)
     for c in chains:
         used[c] = True

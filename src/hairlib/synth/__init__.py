@@ -1,0 +1,1 @@
+"""Synthetic subjects: procedural hairstyles on the template bust, collisions, camera rigs."""

@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
                                  num_views=args.views, width=args.size, height=args.size, seed=args.seed, spp=args.spp)
     with tempfile.TemporaryDirectory(prefix="bench_synth_") as tmp:
         out = args.out if args.out is not None else Path(tmp) / "subject"
+        c0 = time.process_time()
         t0 = time.perf_counter()
         geom = build_subject(cfg)
         t1 = time.perf_counter()
@@ -51,16 +52,18 @@ def main(argv: list[str] | None = None) -> dict:
         t2 = time.perf_counter()
         write_subject(out, cfg, geom, views, overwrite=True)
         t3 = time.perf_counter()
+        cpu = time.process_time() - c0
     total = t3 - t0
     hair_cover = float(np.mean([v.hair_mask.mean() for v in views]))
     print(f"synthetic subject: {args.views} views at {args.size} px, {geom.strands.num_strands} strands, spp {args.spp}")
     print(f"  build (head + hairstyle + rig) {t1 - t0:.1f} s, render {t2 - t1:.1f} s "
           f"({(t2 - t1) / args.views:.2f} s per view), write {t3 - t2:.1f} s")
-    print(f"  total {total:.1f} s ({total / args.views:.2f} s per view); mean hair coverage {100 * hair_cover:.1f}% of pixels")
+    print(f"  total {total:.1f} s wall ({total / args.views:.2f} s per view), {cpu:.1f} s CPU over all threads; "
+          f"mean hair coverage {100 * hair_cover:.1f}% of pixels; load average now {os.getloadavg()[0]:.1f}")
     result = {
         "views": args.views, "size": args.size, "strands": int(geom.strands.num_strands), "spp": args.spp,
         "style": args.style, "length": args.length, "parting": args.parting, "seed": args.seed,
-        "seconds_build": t1 - t0, "seconds_render": t2 - t1, "seconds_write": t3 - t2, "seconds_total": total,
+        "seconds_build": t1 - t0, "seconds_render": t2 - t1, "seconds_write": t3 - t2, "seconds_total": total, "cpu_seconds_total": cpu,
         "seconds_per_view": total / args.views, "seconds_render_per_view": (t2 - t1) / args.views,
         "mean_hair_coverage": hair_cover,
         "platform": platform.platform(), "python": sys.version.split()[0], "cpu_count": os.cpu_count(),

@@ -117,6 +117,31 @@ def test_matches_brute_force(k0, k_cap):
     np.testing.assert_allclose(nn, np.linalg.norm(qp[:, None] - tp[None], axis=2).min(1), rtol=1e-12)
 
 
+def test_strand_metrics_match_brute_force():
+    # dense random short strands: many crossings, so the recall pass mixes known and searched points
+    rng = np.random.default_rng(7)
+    def hairs(n):
+        roots = rng.uniform(0, 0.012, (n, 1, 3))
+        d = rng.normal(size=(n, 1, 3))
+        bend = rng.normal(scale=0.3, size=(n, 1, 3))
+        s = np.linspace(0, 0.004, 12)[None, :, None]
+        return roots + s * d / np.linalg.norm(d, axis=2, keepdims=True) + s**2 / 0.004 * bend
+    pred, gt = hairs(150), hairs(120)
+    thresholds = ((0.5, 10.0), (1.0, 20.0), (2.0, 20.0), (2.0, 45.0), (3.0, 30.0), (4.0, 40.0))
+    cfg = StrandMetricConfig(num_points=12, thresholds=thresholds)
+    df = strand_metrics(StrandSet.from_array(pred), StrandSet.from_array(gt), cfg)
+    from hairlib.io.strandset import resample_strands
+    pa = resample_strands(StrandSet.from_array(pred), 12).as_array()
+    ga = resample_strands(StrandSet.from_array(gt), 12).as_array()
+    args = (pa.reshape(-1, 3).astype(np.float64), point_tangents(pa).reshape(-1, 3),
+            ga.reshape(-1, 3).astype(np.float64), point_tangents(ga).reshape(-1, 3))
+    prec = 100 * brute_force(*args, thresholds).mean(0)
+    rec = 100 * brute_force(args[2], args[3], args[0], args[1], thresholds).mean(0)
+    assert 0 < prec.min() and prec.max() < 100 and 0 < rec.min() and rec.max() < 100, (prec, rec)
+    np.testing.assert_allclose(df["precision"], prec, atol=1e-9)
+    np.testing.assert_allclose(df["recall"], rec, atol=1e-9)
+
+
 def test_precision_recall_asymmetry():
     gt = grid_strands()
     pred = gt[::2]  # half of the strands, 10 mm from any other strand

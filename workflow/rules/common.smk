@@ -23,8 +23,6 @@ for _sid, _s in SUBJECTS.items():
     else:
         if "path" not in _s:
             raise ValueError(f"config key 'subjects[{_sid}].path' is required for kind '{_s['kind']}'")
-        if "synthetic" in _s:
-            raise ValueError(f"config key 'subjects[{_sid}].synthetic' only applies to kind 'synthetic', not '{_s['kind']}'")
         if not os.path.exists(_s["path"]):
             raise ValueError(f"config key 'subjects[{_sid}].path': {_s['path']!r} does not exist")
 SUBJECT_IDS = list(SUBJECTS)
@@ -60,10 +58,19 @@ def synthetic_settings(wildcards):
     return settings
 
 
+BASELINES = ("gt", "gt_offset")
+
+
 def evaluation_settings():
     out = resolve_profile(PROFILE, "evaluation", {k: EVAL.get(k) for k in ("max_strands",)})
     out.update(thresholds=[list(map(float, t)) for t in EVAL["thresholds"]], num_points=EVAL["num_points"])
     return out
+
+
+def predicted_strands(wildcards):
+    if wildcards.method in BASELINES:
+        return f"results/{wildcards.subject}/baselines/{wildcards.method}/strands.hair"
+    return f"results/{wildcards.subject}/fine/{wildcards.method}/strands.hair"
 
 
 EVAL_METHODS = list(EVAL["baselines"])  # reconstruction methods join this list as their stages land

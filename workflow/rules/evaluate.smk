@@ -15,18 +15,12 @@ rule baseline:
     benchmark:
         "benchmarks/baseline/{subject}_{method}.tsv"
     wildcard_constraints:
-        method=wildcard_regex(["gt", "gt_offset"]),
+        method=wildcard_regex(BASELINES),
     threads: 1
     resources:
         mem_mb=2000,
     script:
         "../scripts/baseline.py"
-
-
-def predicted_strands(wildcards):
-    if wildcards.method in ("gt", "gt_offset"):
-        return f"results/{wildcards.subject}/baselines/{wildcards.method}/strands.hair"
-    return f"results/{wildcards.subject}/fine/{wildcards.method}/strands.hair"
 
 
 rule evaluate_strands:

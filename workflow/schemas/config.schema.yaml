@@ -49,8 +49,9 @@ properties:
           description: Input folder or file for 'multiview', 'h3ds' and 'video' subjects (absolute, or relative to the working directory).
           type: string
         synthetic:
-          description: Generator settings for 'synthetic' subjects; unset keys come from the profile.
+          description: Generator settings for 'synthetic' subjects (ignored for other kinds); unset sizes come from the profile.
           type: object
+          default: {}
           additionalProperties: false
           properties:
             style:

@@ -27,6 +27,7 @@ thresholds and reported distances are in mm.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,14 +92,6 @@ def point_tangents(strands: np.ndarray) -> np.ndarray:
     return np.divide(t, n, out=np.zeros_like(t), where=n > 0)
 
 
-def _decide(dist: np.ndarray, cos: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(n, k) sorted neighbour distances and |cos| -> (n, T) positive, (n, T) decided."""
-    ok = (dist[:, :, None] <= d_m) & (cos[:, :, None] > cos_a)  # (n, k, T)
-    pos = ok.any(axis=1)
-    decided = pos | (dist[:, -1:] > d_m)  # k-th neighbour beyond d: every candidate was seen
-    return pos, decided
-
-
 def correct_points(
     query_points: np.ndarray,
     query_tangents: np.ndarray,
@@ -107,7 +100,6 @@ def correct_points(
     thresholds: tuple[tuple[float, float], ...],
     k0: int = 8,
     k_cap: int = 64,
-    tree: cKDTree | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact per-point correctness test and nearest-neighbour distance.
 
@@ -117,7 +109,6 @@ def correct_points(
         thresholds: T pairs (d in mm, a in deg).
         k0: first number of neighbours asked for; doubled for undecided points up to k_cap,
             beyond which ``query_ball_point`` settles the rest.
-        tree: optional prebuilt ``cKDTree(target_points)``.
     Returns:
         correct: (n, T) bool, some target point q has ``|p - q| <= d`` and
             ``arccos|t_p . t_q| < a``; nn_dist: (n,) float64 distance to the nearest target point, metres.
@@ -131,56 +122,91 @@ def correct_points(
                          f"{len(tp)} target points / {len(tt)} tangents (targets must be non-empty)")
     if k0 < 1 or k_cap < k0:
         raise ValueError(f"{_WHERE}: need 1 <= k0 <= k_cap, got k0={k0}, k_cap={k_cap}")
-    d_m = np.array([d for d, _ in thresholds], dtype=np.float64) * 1e-3  # (T,) metres
-    cos_a = np.cos(np.deg2rad(np.array([a for _, a in thresholds], dtype=np.float64)))
-    r_max = float(d_m.max())
-    bound = r_max * (1.0 + 1e-9) + 1e-12  # cKDTree's bound is strict; the test is |p - q| <= d
-    tree = cKDTree(tp) if tree is None else tree
-    m = len(tp)
-    tt_pad = np.concatenate([tt, np.zeros((1, 3))], 0)  # index m = "no neighbour"
-    correct = np.zeros((len(qp), len(d_m)), dtype=bool)
-    nn = np.empty(len(qp), dtype=np.float64)
-
-    for s in range(0, len(qp), _CHUNK):
-        sl = slice(s, min(s + _CHUNK, len(qp)))
-        p, t = qp[sl], qt[sl]
-        todo = np.arange(len(p))  # chunk-local indices still undecided for some threshold
-        k = min(k0, m)
-        first = True
-        while todo.size:
-            dist, idx = tree.query(p[todo], k=k, distance_upper_bound=bound, workers=-1)
-            dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
-            if first:
-                nn[sl] = dist[:, 0]
-                first = False
-            cos = np.abs(np.einsum("nkc,nc->nk", tt_pad[idx], t[todo]))
-            pos, decided = _decide(dist, cos, d_m, cos_a)
-            if k >= m:  # every target point was returned: nothing remains unseen
-                decided[:] = True
-            correct[s + todo] |= pos
-            todo = todo[~decided.all(axis=1)]
-            if todo.size and 2 * k > k_cap:
-                _ball(tree, p[todo], t[todo], tt, d_m, cos_a, correct, s + todo)
-                break
-            k = min(2 * k, m)
-        far = ~np.isfinite(nn[sl])  # nearest target beyond max d: Chamfer needs its true distance
-        if far.any():
-            nn[sl][far] = tree.query(p[far], k=1, workers=-1)[0]
+    correct, nn, _ = _search(qp, qt, _tree(tp), tp, tt, thresholds, k0=k0, k_cap=k_cap)
     return correct, nn
 
 
-def _ball(tree: cKDTree, p: np.ndarray, t: np.ndarray, tt: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray,
-          correct: np.ndarray, rows: np.ndarray) -> None:
-    """Settle the last undecided points with every target point within max d."""
-    r = float(d_m.max()) * (1.0 + 1e-9) + 1e-12
-    for j, nb in enumerate(tree.query_ball_point(p, r, workers=-1)):
-        nb = np.asarray(nb, dtype=np.int64)
-        if nb.size == 0:
-            continue
-        dist = np.linalg.norm(tree.data[nb] - p[j], axis=1)
-        cos = np.abs(tt[nb] @ t[j])
-        ok = (dist[:, None] <= d_m) & (cos[:, None] > cos_a)
-        correct[rows[j]] |= ok.any(axis=0)
+def _tree(points: np.ndarray) -> cKDTree:
+    # an unbalanced (sliding midpoint) tree builds about twice as fast and queries as fast here
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+def _spatially_ordered(points: np.ndarray, tangents: np.ndarray) -> tuple[np.ndarray, np.ndarray, cKDTree]:
+    """Points and tangents permuted into KD-tree leaf order, and the tree built on the permuted points."""
+    order = _tree(points).indices
+    points, tangents = points[order], tangents[order]
+    return points, tangents, _tree(points)
+
+
+def _search(qp: np.ndarray, qt: np.ndarray, tree: cKDTree, tp: np.ndarray, tt: np.ndarray,
+            thresholds: tuple[tuple[float, float], ...], known: np.ndarray | None = None,
+            k0: int = 8, k_cap: int = 64, mark_hits: bool = False,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The exact search behind ``correct_points``.
+
+    ``known`` (n, T) marks query points already proven correct (a passing pair found from the
+    other side: the test is symmetric); those thresholds are not searched again, and a point
+    known at every threshold only gets its nearest-neighbour distance. With ``mark_hits`` the
+    (m, T) target points that took part in a passing pair are returned as well.
+    """
+    d_m = np.array([d for d, _ in thresholds], dtype=np.float64) * 1e-3  # (T,) metres
+    cos_a = np.cos(np.deg2rad(np.array([a for _, a in thresholds], dtype=np.float64)))
+    bound = float(d_m.max()) * (1.0 + 1e-9) + 1e-12  # cKDTree's bound is strict; the test is |p - q| <= d
+    n, m, n_thr = len(qp), len(tp), len(d_m)
+    tt_pad = np.concatenate([tt, np.zeros((1, 3))], 0)  # index m = "no neighbour"
+    correct = np.zeros((n, n_thr), dtype=bool) if known is None else known.astype(bool, copy=True)
+    nn = np.full(n, np.inf)
+    hits = np.zeros((m + 1, n_thr), dtype=bool) if mark_hits else None
+
+    for s in range(0, n, _CHUNK):
+        e = min(s + _CHUNK, n)
+        full = s + np.flatnonzero(correct[s:e].all(axis=1))
+        if full.size:  # a passing target lies within max d, so the bounded query finds the nearest
+            nn[full] = tree.query(qp[full], k=1, distance_upper_bound=bound, workers=-1)[0]
+        todo = s + np.flatnonzero(~correct[s:e].all(axis=1))  # global indices still undecided somewhere
+        k, first = min(k0, m), True
+        while todo.size:
+            dist, idx = tree.query(qp[todo], k=k, distance_upper_bound=bound, workers=-1)
+            dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
+            if first:
+                nn[todo], first = dist[:, 0], False
+            cos = np.abs(np.einsum("nkc,nc->nk", tt_pad[idx], qt[todo]))  # (n, k) |t_p . t_q|
+            pos = correct[todo]
+            for j in range(n_thr):
+                ok = (dist <= d_m[j]) & (cos > cos_a[j])  # (n, k): both tests on the same q
+                pos[:, j] |= ok.any(axis=1)
+                if hits is not None:
+                    hits[idx[ok], j] = True
+            correct[todo] = pos
+            # decided: positive, or the k-th neighbour lies beyond d (every candidate was seen)
+            decided = pos | (dist[:, -1:] > d_m) if k < m else np.ones_like(pos)
+            todo = todo[~decided.all(axis=1)]
+            if todo.size and 2 * k > k_cap:
+                correct[todo] |= _ball(tree, qp[todo], qt[todo], tp, tt, d_m, cos_a, bound, hits)
+                break
+            k = min(2 * k, m)
+        far = s + np.flatnonzero(~np.isfinite(nn[s:e]))  # nearest target beyond max d (for Chamfer)
+        if far.size:
+            nn[far] = tree.query(qp[far], k=1, workers=-1)[0]
+    return correct, nn, None if hits is None else hits[:m]
+
+
+def _ball(tree: cKDTree, p: np.ndarray, t: np.ndarray, tp: np.ndarray, tt: np.ndarray, d_m: np.ndarray,
+          cos_a: np.ndarray, r: float, hits: np.ndarray | None) -> np.ndarray:
+    """(n, T) correctness of the last undecided points from every target point within ``r``."""
+    lists = tree.query_ball_point(p, r, workers=-1, return_sorted=False)
+    lengths = np.fromiter((len(nb) for nb in lists), dtype=np.int64, count=len(lists))
+    flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
+    rows = np.repeat(np.arange(len(p)), lengths)
+    dist = np.linalg.norm(tp[flat] - p[rows], axis=1)
+    cos = np.abs(np.einsum("nc,nc->n", tt[flat], t[rows]))
+    ok = (dist[:, None] <= d_m) & (cos[:, None] > cos_a)  # (L, T)
+    pos = np.zeros((len(p), len(d_m)), dtype=bool)
+    for j in range(len(d_m)):
+        pos[rows[ok[:, j]], j] = True
+        if hits is not None:
+            hits[flat[ok[:, j]], j] = True
+    return pos
 
 
 def _prepare(strands: StrandSet, side: str, side_id: int, cfg: StrandMetricConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -221,8 +247,14 @@ def _evaluate(pred: StrandSet, gt: StrandSet, cfg: StrandMetricConfig) -> tuple[
     gp, gt_t = _prepare(gt, "gt", 1, cfg)
     thr = tuple((float(d), float(a)) for d, a in cfg.thresholds)
     _check_frames(pp, gp, max(d for d, _ in thr) * 1e-3)
-    ok_p, nn_p = correct_points(pp, pt, gp, gt_t, thr)  # precision: pred -> gt
-    ok_r, nn_r = correct_points(gp, gt_t, pp, pt, thr)  # recall: gt -> pred
+    # Points in KD-tree leaf order: queries that follow each other and the data they visit lie close
+    # in memory, which about halves the search time on 5M points. Only means are reported, so the
+    # order of the points does not matter otherwise.
+    pp, pt, tree_p = _spatially_ordered(pp, pt)
+    gp, gt_t, tree_g = _spatially_ordered(gp, gt_t)
+    # precision: pred -> gt; every passing pair found there also proves its gt point for recall
+    ok_p, nn_p, gt_hit = _search(pp, pt, tree_g, gp, gt_t, thr, mark_hits=True)
+    ok_r, nn_r, _ = _search(gp, gt_t, tree_p, pp, pt, thr, known=gt_hit)  # recall: gt -> pred
     P = 100.0 * ok_p.mean(axis=0)
     R = 100.0 * ok_r.mean(axis=0)
     F = np.where(P + R > 0, 2.0 * P * R / np.where(P + R > 0, P + R, 1.0), 0.0)

@@ -11,8 +11,10 @@ def compute_masks(scene_dir: Path, out_dir: Path, backend: str) -> None:
 
 
 def compute_orientation(scene_dir: Path, out_dir: Path) -> None:
-    """Gabor orientation maps (angle, variance, confidence) per view."""
-    raise NotImplementedError("Gabor orientation maps are issue #3 (not built yet)")
+    """Gabor orientation maps (angle, variance, confidence) per view: see ``orientation.py``."""
+    from .orientation import compute_orientation_dir
+
+    compute_orientation_dir(scene_dir, out_dir)
 
 
 def detect_landmarks(scene_dir: Path, out_dir: Path, backend: str) -> None:

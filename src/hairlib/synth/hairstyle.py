@@ -34,7 +34,9 @@ WAVE_AMPLITUDE, WAVE_PERIOD = (0.005, 0.008), (0.04, 0.08)
 CURL_RADIUS, CURL_PERIOD = (0.004, 0.008), (0.015, 0.03)
 GROW_STEPS = 64
 ROOT_LIFT = 2e-4  # roots sit this far outside the scalp so inside tests are unambiguous
-GRAVITY = 14.0  # 1/m, rate at which the direction turns towards -y at the tip
+ROOT_RAMP = 0.006  # the clearance grows from ROOT_LIFT to its full value over this arc length
+GRAVITY = 22.0  # 1/m, rate at which the direction turns towards -y (x 0.6 at the root, x 1.4 at the tip)
+HUG, HUG_RANGE = 12.0, 0.012  # 1/m turn rate towards the surface, metres over which it fades
 _CHUNK = 4000
 
 
@@ -193,25 +195,39 @@ def sample_scalp_roots(
 
 
 def _grow(collider: BustCollider, roots: np.ndarray, d0: np.ndarray, seg: np.ndarray,
-          kappa: np.ndarray, clearance: np.ndarray) -> np.ndarray:
-    """(N, GROW_STEPS + 1, 3) centre lines; gravity turn rate ``kappa * (0.25 + s/L)``."""
+          kappa: np.ndarray, clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, GROW_STEPS + 1, 3) centre lines of N strands with segment lengths ``seg`` (N,),
+    and (N, GROW_STEPS) lower bounds of the grown points' signed distances.
+
+    Per step the direction turns towards -y at rate ``kappa * (0.6 + 0.8 s/L)`` (1/m) and,
+    within ``HUG_RANGE`` of the bust, towards the surface at rate ``HUG`` (hair lies on the
+    head where gravity presses it on); new points closer than their clearance (ramped up
+    from ``ROOT_LIFT`` over ``ROOT_RAMP``) are pushed out along the surface normal.
+    """
     n = len(roots)
     pts = np.empty((n, GROW_STEPS + 1, 3))
     pts[:, 0] = roots
+    dist = np.empty((n, GROW_STEPS))
     d, down = d0.copy(), np.array([0.0, -1.0, 0.0])
+    bound = float(clearance.max()) + HUG_RANGE
+    sd, nrm = collider.query(roots, bound=bound)
     for k in range(1, GROW_STEPS + 1):
         frac = (k - 1) / GROW_STEPS
-        d = d + (seg * kappa * (0.25 + 1.5 * frac))[:, None] * down
+        press = np.clip(1.0 - (sd - clearance) / HUG_RANGE, 0.0, 1.0)
+        d = d + (seg * kappa * (0.6 + 0.8 * frac))[:, None] * down - (seg * HUG * press)[:, None] * nrm
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         p = pts[:, k - 1] + seg[:, None] * d
-        sd, nrm = collider.query(p)
-        hit = sd < clearance
+        sd, nrm = collider.query(p, bound=bound)
+        need = ROOT_LIFT + (clearance - ROOT_LIFT) * np.minimum(1.0, k * seg / ROOT_RAMP)
+        hit = sd < need
         if hit.any():
-            p[hit] += (clearance[hit] - sd[hit])[:, None] * nrm[hit]
+            p[hit] += (need[hit] - sd[hit])[:, None] * nrm[hit]
             step = p[hit] - pts[hit, k - 1]
             d[hit] = step / np.maximum(np.linalg.norm(step, axis=1, keepdims=True), 1e-12)
+            sd[hit] = need[hit]
         pts[:, k] = p
-    return pts
+        dist[:, k - 1] = sd
+    return pts, dist
 
 
 def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.ndarray | None = None) -> StrandSet:
@@ -225,6 +241,8 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
     params.validate()
     rng = np.random.default_rng(params.seed)
     verts = head.v_template if vertices is None else np.asarray(vertices, dtype=np.float64)
+    if verts.shape != head.v_template.shape:
+        raise ValueError(f"hairlib.synth.hairstyle: vertices {verts.shape}, expected {head.v_template.shape}")
     n, npts = int(params.num_strands), int(params.num_points)
     collider = BustCollider(verts, head.f)
     roots, normals, _, face_idx = sample_scalp_roots(head, verts, n, rng)
@@ -247,7 +265,7 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
         arr[share] = arr[guide_of[share]]
     slope = 2 * np.pi * amp / period
     stretch = np.sqrt(1 + slope**2) if style == "curly" else 1 + (slope**2) / 4
-    centre_len = np.minimum(1.15 * length / stretch, length) if style != "straight" else length
+    centre_len = 1.5 * length / stretch  # spare length: cut to ``length`` after curls/clumping
 
     centre = head.meta.get("head_center", verts[np.unique(head.f[head.scalp_faces])].mean(0))
     comb = comb_directions(roots, normals, np.asarray(centre, np.float64), params.parting)
@@ -255,14 +273,22 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
     d0 = tilt * normals + (1 - tilt) * comb + params.noise * 0.25 * rng.normal(size=(n, 3))
     d0 /= np.linalg.norm(d0, axis=1, keepdims=True)
     kappa = GRAVITY * (1 + params.noise * 0.3 * rng.uniform(-1, 1, n))
-    clearance = params.margin + amp + 0.002 * params.noise + 0.0005
-    lines = _grow(collider, roots, d0, centre_len / GROW_STEPS, kappa, clearance)
+    clearance = params.margin + amp + 0.0036 * params.noise + 0.0005  # covers curl + noise offsets
+    lines, dist = _grow(collider, roots, d0, centre_len / GROW_STEPS, kappa, clearance)
 
     w = (np.arange(GROW_STEPS + 1) / GROW_STEPS) ** 1.5
-    lines += 0.85 * params.clumping * w[None, :, None] * (lines[guide_of] - lines)
+    shift = 0.85 * params.clumping * w[None, :, None] * (lines[guide_of] - lines)
+    lines += shift
     lines[:, 0] = roots
+    # clumping may have pulled lines in: re-push the points it moved by more than their slack
+    ramp = np.minimum(1.0, np.arange(1, GROW_STEPS + 1)[None, :] * (centre_len / GROW_STEPS)[:, None] / ROOT_RAMP)
+    need = ROOT_LIFT + (clearance[:, None] - ROOT_LIFT) * ramp
+    risky = np.flatnonzero((dist - np.linalg.norm(shift[:, 1:], axis=2) < need).ravel())
+    flat = lines[:, 1:].reshape(-1, 3)
+    flat[risky] = collider.push_out(flat[risky], need.ravel()[risky])
+    lines[:, 1:] = flat.reshape(n, GROW_STEPS, 3)
 
-    dense_n = max(4 * npts, 4 * GROW_STEPS)
+    dense_n = max(2 * npts, 3 * GROW_STEPS)
     noise_amp = 0.0025 * params.noise * rng.uniform(0.5, 1.0, (n, 2))
     noise_per = rng.uniform(0.05, 0.15, (n, 2))
     noise_ph = rng.uniform(0, 2 * np.pi, (n, 2))
@@ -270,7 +296,7 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
     for a in range(0, n, _CHUNK):
         b = min(n, a + _CHUNK)
         dense, s = upsample_strands(lines[a:b], dense_n)
-        t, b1, b2 = strand_frames(dense, normals[a:b])
+        _, b1, b2 = strand_frames(dense, normals[a:b])
         ph = 2 * np.pi * s / period[a:b, None] + phase[a:b, None]
         if style == "wavy":
             ramp = np.clip(s / 0.02, 0, 1)[..., None] ** 2
@@ -284,8 +310,9 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
             dense += ramp * (nz[..., :1] * b1 + nz[..., 1:] * b2)
         out[a:b] = cut_and_resample(dense, length[a:b], npts)
 
-    flat = collider.ensure_outside(out[:, 1:].reshape(-1, 3), params.margin)
-    out[:, 1:] = flat.reshape(n, npts - 1, 3)
     out[:, 0] = collider.ensure_outside(out[:, 0], ROOT_LIFT)
+    seg = np.linalg.norm(np.diff(out, axis=1), axis=2)
+    margin = ROOT_LIFT + (params.margin - ROOT_LIFT) * np.clip(np.cumsum(seg, 1) / ROOT_RAMP, 0, 1)
+    out[:, 1:] = collider.ensure_outside(out[:, 1:].reshape(-1, 3), margin.ravel()).reshape(n, npts - 1, 3)
     info = json.dumps({"generator": "hairlib.synth.hairstyle", **asdict(params)})
     return StrandSet.from_array(out.astype(np.float32), info=info)

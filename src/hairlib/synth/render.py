@@ -58,6 +58,10 @@ HAIR_COLORS: dict[str, tuple[float, float]] = {  # (eumelanin, pheomelanin), Mit
     "blonde": (0.3, 0.1),
 }
 SKIN_COLOR = (0.62, 0.42, 0.33)  # linear RGB base colour of the bust
+# Path length of the RGB pass: camera ray, direct light and two indirect bounces. On a 10k-strand
+# brown hairstyle at 256 px, max_depth 12 costs 1.35x the CPU of 4 for a 0.1% brighter mean
+# (measured); lighter hair loses a little more of its inter-strand multiple scattering.
+MAX_DEPTH = 4
 BACKGROUND_RADIANCE = 0.12  # constant environment: weak ambient and plain grey background
 
 
@@ -209,7 +213,7 @@ def _lights(center: np.ndarray, radius: float) -> dict:
     return out
 
 
-def _build_scenes(v, f, strands, radius, hair_color, tmp: Path):
+def _build_scenes(v, f, strands, radius, hair_color, tmp: Path, max_depth: int = MAX_DEPTH):
     """(shaded scene, label scene) sharing the bust PLY and the curve file in ``tmp``."""
     mi = _mitsuba()
     mesh = mi.Mesh("bust", vertex_count=len(v), face_count=len(f), has_vertex_normals=True)
@@ -236,7 +240,7 @@ def _build_scenes(v, f, strands, radius, hair_color, tmp: Path):
         d.update(lights)
         return mi.load_dict(d)
 
-    shaded = scene({"type": "path", "max_depth": 12}, skin, _hair_bsdf(hair_color), _lights(center, size))
+    shaded = scene({"type": "path", "max_depth": int(max_depth)}, skin, _hair_bsdf(hair_color), _lights(center, size))
     labels = scene({"type": "aov", "aovs": "pos:position,alb:albedo"}, flat((0, 1, 0)), flat((1, 0, 0)), {})
     return shaded, labels, n_written
 
@@ -274,6 +278,7 @@ def render_views(
     strand_radius: float | None = None,
     hair_color: str | tuple = "brown",
     seed: int = 0,
+    max_depth: int = MAX_DEPTH,
 ) -> list[RenderedView]:
     """Render RGB, hair / bust coverage masks and z-depth for every camera.
 
@@ -288,12 +293,14 @@ def render_views(
             (or the per-point physical thickness / 2 where larger).
         hair_color: a name in HAIR_COLORS or (eumelanin, pheomelanin).
         seed: base sampler seed; view i uses seed * 100003 + i (deterministic).
+        max_depth: path length of the RGB pass (see MAX_DEPTH).
     Returns:
         one :class:`RenderedView` per camera, in order.
     """
     v, f = _validate(bust_vertices, bust_faces, strands, cameras)
-    if int(spp) < 1 or int(mask_spp) < 1:
-        raise ValueError(f"synth/render.py render_views: spp and mask_spp must be >= 1, got {spp}, {mask_spp}")
+    if int(spp) < 1 or int(mask_spp) < 1 or int(max_depth) < 2:
+        raise ValueError(f"synth/render.py render_views: need spp >= 1, mask_spp >= 1, max_depth >= 2, "
+                         f"got {spp}, {mask_spp}, {max_depth}")
     if strand_radius is None:
         radius: np.ndarray | float = default_strand_radius(strands, cameras)
         if strands.thickness is not None:
@@ -305,7 +312,7 @@ def render_views(
     mi = _mitsuba()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="hairlib_synth_") as tmp:
-        shaded, labels, n_curves = _build_scenes(v, f, strands, radius, hair_color, Path(tmp))
+        shaded, labels, n_curves = _build_scenes(v, f, strands, radius, hair_color, Path(tmp), max_depth)
     log.info("render: scenes built in %.1f s (%d faces, %d curves, radius %.3g mm, variant %s)",
              time.perf_counter() - t0, len(f), n_curves, 1e3 * float(np.max(radius)), mi.variant())
     views = []

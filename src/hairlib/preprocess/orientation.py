@@ -1,0 +1,462 @@
+"""Gabor orientation maps: angle, variance and confidence per pixel (issue #3).
+
+Neural Haircut supplement, "Datasets preprocessing" (H3DS): a bank of 180 real Gabor filters
+G_b (sigma_x = 1.8, sigma_y = 2.4 px, frequency omega = 0.23 cycles/px, phase psi = 0,
+b = i pi / 180), the orientation a = argmax_b |G_b * I| and
+
+    Var[a] = sum_b |G_b * I| / sum_o |G_o * I| * min{|a - b|^2, |a - b + pi|^2, |a - b - pi|^2}
+
+(rad^2); the training confidence is 1 / Var^2 (we cap it at ``confidence_cap``). As in the
+official preprocessing (NeuralHaircut ``calc_orientation_maps.py``) the grey image
+(0.2989 R + 0.5870 G + 0.1140 B, in [0, 1]) is first band-passed by a difference of Gaussians
+(sigmas 0.4 and 10 px, 'nearest' borders, truncated at 4 sigma) and the Gabor filtering uses
+periodic ('wrap') borders. Both methods here compute that same circular convolution:
+"fft" (tiled real FFTs, spectra cached) and "direct" (one cv2.filter2D per kernel).
+
+ANGLE CONVENTION (the one constant every stage shares, see ``ANGLE_CONVENTION``): the
+orientation of a line in the image is the angle from the image +y axis (downwards) rotating
+towards the image +x axis (right), in the OpenCV image frame (x right, y down, pixels), taken
+mod pi in [0, pi). Its unit direction is (dx, dy) = (sin a, cos a): a = 0 is a vertical line,
+a = pi/2 a horizontal one, a = pi/4 runs from top-left to bottom-right. On screen (y down)
+this sense is counter-clockwise. The official script builds skimage kernels with
+theta = pi - b, whose stripes run along (sin b, cos b): its bins are this same angle.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import math
+import os
+import re
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Literal
+
+import cv2
+import numpy as np
+import scipy.fft as sfft
+
+from hairlib.io.images import read_image, read_mask, write_image
+
+log = logging.getLogger("hairlib.preprocess.orientation")
+
+ANGLE_CONVENTION = ("angle from image +y (down) towards image +x (right), mod pi in [0, pi); "
+                    "direction (dx, dy) = (sin a, cos a) in pixels")
+VAR_UNIFORM = math.pi ** 2 / 12.0  # Var of a flat response (no information), rad^2
+GREY_WEIGHTS = (0.2989, 0.5870, 0.1140)  # R, G, B, as the official rgb2gray
+_STACK_BUDGET = 256 * 2 ** 20  # bytes: one FFT tile's (A, N0, N1) float32 response stack
+_TILE = 256  # output tile side when the whole image does not fit the budget
+_WORKERS = max(1, min(8, os.cpu_count() or 1))  # FFT and reduction threads
+_VIEW = re.compile(r"^(\d{3})\.png$")
+
+
+@dataclass(frozen=True)
+class OrientationConfig:
+    """Gabor filter bank and post-processing settings (defaults: the paper's values).
+
+    Attributes:
+        num_angles: A, bins b = i pi / A, i = 0..A-1.
+        sigma_x: Gaussian std across the stripes (along the carrier), pixels.
+        sigma_y: Gaussian std along the stripes (the hair direction), pixels.
+        frequency: carrier frequency omega, cycles per pixel (wavelength 1 / omega px).
+        phase: carrier phase offset psi, radians.
+        kernel_size: odd side of every kernel; 17 = 2 ceil(3 max(sigma)) + 1 holds the whole
+            3-sigma box skimage's gabor_kernel uses for the official bank (its boxes vary with
+            the angle, up to 17 x 17; one square support treats every angle alike).
+        dog: apply the difference of Gaussians before filtering (official: yes).
+        dog_sigmas: (fine, coarse) DoG sigmas, pixels.
+        confidence_cap: confidence = min(1 / Var^2, cap). A clean noiseless grating at the
+            bank's frequency gives Var ~ 0.09 rad^2 (1 / Var^2 ~ 115), finer gratings up to
+            ~650, noise ~2.5; the cap only guards against degenerate Var -> 0 (the official
+            loader has no cap, and its float16 Var = 0 gave inf).
+        min_response: pixels whose sum_o |G_o * I| is below this (grey units) carry no
+            signal: angle 0, Var = pi^2 / 12 (a flat response), confidence 0.
+        method: "fft" (default) or "direct" (per-kernel cv2.filter2D, slower, for checks).
+    """
+
+    num_angles: int = 180
+    sigma_x: float = 1.8
+    sigma_y: float = 2.4
+    frequency: float = 0.23
+    phase: float = 0.0
+    kernel_size: int = 17
+    dog: bool = True
+    dog_sigmas: tuple[float, float] = (0.4, 10.0)
+    confidence_cap: float = 1.0e4
+    min_response: float = 1.0e-6
+    method: Literal["fft", "direct"] = "fft"
+
+    def validate(self) -> None:
+        """Raise ValueError naming the offending field."""
+        def bad(key: str, msg: str) -> ValueError:
+            return ValueError(f"OrientationConfig.{key}: {msg}, got {getattr(self, key)!r}")
+        if int(self.num_angles) != self.num_angles or not 2 <= self.num_angles <= 255:
+            raise bad("num_angles", "must be an integer in [2, 255]")  # 8 index bits in _reduce_block
+        for key in ("sigma_x", "sigma_y", "frequency", "confidence_cap"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise bad(key, "must be finite and > 0")
+        if not math.isfinite(self.phase):
+            raise bad("phase", "must be finite")
+        if int(self.kernel_size) != self.kernel_size or self.kernel_size < 3 or self.kernel_size % 2 == 0:
+            raise bad("kernel_size", "must be an odd integer >= 3")
+        if len(self.dog_sigmas) != 2 or not all(math.isfinite(s) and s > 0 for s in self.dog_sigmas):
+            raise bad("dog_sigmas", "must be two finite sigmas > 0")
+        if not (math.isfinite(self.min_response) and self.min_response >= 0):
+            raise bad("min_response", "must be finite and >= 0")
+        if self.method not in ("fft", "direct"):
+            raise bad("method", 'must be "fft" or "direct"')
+
+
+@dataclass
+class OrientationMap:
+    """Per-pixel orientation of one view (all (H, W) float32, image frame of the view).
+
+    Attributes:
+        angle: a in [0, pi), radians, ``ANGLE_CONVENTION``.
+        variance: Var[a], rad^2, in [0, pi^2 / 4].
+        confidence: min(1 / Var^2, cap); 0 outside the mask and where there is no signal.
+    """
+
+    angle: np.ndarray
+    variance: np.ndarray
+    confidence: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.angle.shape)  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------------- convention
+
+def angle_to_direction(angle: np.ndarray | float) -> np.ndarray:
+    """(...,) angles (rad, ``ANGLE_CONVENTION``) -> (..., 2) unit (dx, dy) = (sin a, cos a), pixels."""
+    a = np.asarray(angle, dtype=np.float64)
+    return np.stack([np.sin(a), np.cos(a)], axis=-1)
+
+
+def direction_to_angle(d: np.ndarray) -> np.ndarray:
+    """(..., 2) image directions (dx, dy), any length > 0 -> (...,) angle in [0, pi), radians.
+
+    d and -d give the same angle. Raises ValueError for a zero or non-finite vector.
+    """
+    d = np.asarray(d, dtype=np.float64)
+    if d.ndim < 1 or d.shape[-1] != 2:
+        raise ValueError(f"direction_to_angle: expected (..., 2) directions, got shape {d.shape}")
+    n = np.hypot(d[..., 0], d[..., 1])
+    if not np.all(np.isfinite(n)) or np.any(n == 0):
+        raise ValueError("direction_to_angle: directions must be finite and non-zero")
+    a = np.mod(np.arctan2(d[..., 0], d[..., 1]), math.pi)
+    return np.where(a >= math.pi, 0.0, a)
+
+
+def undirected_angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min(|a - b| mod pi, pi - (|a - b| mod pi)): the angle between two lines, in [0, pi/2], rad."""
+    d = np.mod(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64)), math.pi)
+    return np.minimum(d, math.pi - d)
+
+
+# ----------------------------------------------------------------------------- filter bank
+
+def gabor_bank(config: OrientationConfig | None = None) -> np.ndarray:
+    """The real Gabor kernels G_b, b = i pi / A: (A, k, k) float32, row = y (down), col = x.
+
+    G_b(x, y) = exp(-(u^2 / sigma_x^2 + v^2 / sigma_y^2) / 2) / (2 pi sigma_x sigma_y)
+                * cos(2 pi omega u + psi),
+    u = -x cos b + y sin b (across the stripes), v = x sin b + y cos b (along them): the
+    stripes run along (dx, dy) = (sin b, cos b), i.e. angle b in ``ANGLE_CONVENTION``. This is
+    skimage's gabor_kernel(omega, theta = pi - b) as used by the official script.
+    """
+    cfg = config or OrientationConfig()
+    cfg.validate()
+    r = cfg.kernel_size // 2
+    y, x = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float64)
+    b = (np.arange(cfg.num_angles) * math.pi / cfg.num_angles)[:, None, None]
+    u = -x * np.cos(b) + y * np.sin(b)
+    v = x * np.sin(b) + y * np.cos(b)
+    env = np.exp(-0.5 * (u ** 2 / cfg.sigma_x ** 2 + v ** 2 / cfg.sigma_y ** 2)) / (2 * math.pi * cfg.sigma_x * cfg.sigma_y)
+    return (env * np.cos(2 * math.pi * cfg.frequency * u + cfg.phase)).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=4)
+def _spectra(cfg: OrientationConfig, n0: int, n1: int) -> np.ndarray:
+    """rfft2 of the bank placed for circular convolution on an (n0, n1) grid: (A, n0, n1//2+1).
+
+    Real (float32) when the kernels are point-symmetric (psi = 0), else complex64.
+    """
+    bank = gabor_bank(cfg)
+    r = cfg.kernel_size // 2
+    grid = np.zeros((cfg.num_angles, n0, n1), np.float32)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            grid[:, dy % n0, dx % n1] += bank[:, dy + r, dx + r]
+    spec = sfft.rfft2(grid, workers=_WORKERS)
+    if np.abs(spec.imag).max() <= 1e-6 * max(float(np.abs(spec.real).max()), 1e-30):
+        return np.ascontiguousarray(spec.real, dtype=np.float32)
+    return spec.astype(np.complex64)
+
+
+# ----------------------------------------------------------------------------- filtering
+
+def preprocess_grey(image: np.ndarray, config: OrientationConfig | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 RGB or (H, W) grey (uint8 or float, [0, 1]) -> (H, W) float32 filter input.
+
+    Grey = 0.2989 R + 0.5870 G + 0.1140 B scaled to [0, 1], then (``config.dog``) the
+    difference of Gaussians g_{0.4} * I - g_{10} * I with replicated borders.
+    """
+    cfg = config or OrientationConfig()
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8:
+        grey = (img.astype(np.float32) @ np.asarray(GREY_WEIGHTS, np.float32)) / 255.0
+    elif img.ndim == 2 and img.dtype == np.uint8:
+        grey = img.astype(np.float32) / 255.0
+    elif img.ndim == 2 and np.issubdtype(img.dtype, np.floating):
+        grey = img.astype(np.float32)
+        if not np.all(np.isfinite(grey)):
+            raise ValueError("orientation_map: grey image has non-finite values")
+    else:
+        raise ValueError(f"orientation_map: expected (H, W, 3) uint8 RGB or (H, W) grey, got {img.dtype} {img.shape}")
+    if grey.shape[0] < 1 or grey.shape[1] < 1:
+        raise ValueError(f"orientation_map: empty image {img.shape}")
+    if not cfg.dog:
+        return np.ascontiguousarray(grey)
+
+    def blur(s: float) -> np.ndarray:
+        k = 2 * int(4.0 * s + 0.5) + 1  # scipy/skimage truncate = 4 sigma
+        return cv2.GaussianBlur(grey, (k, k), sigmaX=s, sigmaY=s, borderType=cv2.BORDER_REPLICATE)
+
+    return blur(cfg.dog_sigmas[0]) - blur(cfg.dog_sigmas[1])
+
+
+def _responses_fft(patch: np.ndarray, cfg: OrientationConfig, halo: int, chunk: int = 30) -> list[np.ndarray]:
+    """Circular convolution of an (n0, n1) patch with the bank, cropped by ``halo`` per side:
+    chunks of (C, n0 - 2 halo, n1 - 2 halo) float32 signed responses, in bin order."""
+    n0, n1 = patch.shape
+    spec = _spectra(cfg, n0, n1)
+    fi = sfft.rfft2(patch, workers=_WORKERS)
+    buf = np.empty((min(chunk, cfg.num_angles),) + fi.shape, np.complex64)
+    out = []
+    for c0 in range(0, cfg.num_angles, chunk):
+        sp = spec[c0:c0 + chunk]
+        prod = np.multiply(fi[None], sp, out=buf[:len(sp)])
+        resp = sfft.irfft2(prod, s=(n0, n1), workers=_WORKERS, overwrite_x=True)
+        out.append(resp[:, halo:n0 - halo, halo:n1 - halo])
+    return out
+
+
+def _responses_direct(patch: np.ndarray, cfg: OrientationConfig, halo: int) -> list[np.ndarray]:
+    """Convolution (flipped kernel, cv2.filter2D is a correlation) of a patch that already
+    carries ``halo`` >= kernel radius wrapped pixels per side: [(A, n0 - 2 halo, n1 - 2 halo)]."""
+    bank = gabor_bank(cfg)
+    h, w = patch.shape[0] - 2 * halo, patch.shape[1] - 2 * halo
+    out = np.empty((cfg.num_angles, h, w), np.float32)
+    for i, k in enumerate(bank):
+        full = cv2.filter2D(patch, cv2.CV_32F, np.ascontiguousarray(k[::-1, ::-1]), borderType=cv2.BORDER_CONSTANT)
+        out[i] = full[halo:halo + h, halo:halo + w]
+    return [out]
+
+
+def _reduce_block(slices: list[np.ndarray], A: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A signed (h, w) responses R_b (abs taken in place) -> (bin index int32, Var rad^2, sum |R|)."""
+    h, w = slices[0].shape
+    # Exact running argmax without branches: for x >= 0 the float32 bit pattern orders like x,
+    # so key = bits(|R_b|) << 8 | (255 - b) (int64) has its maximum at the first maximal bin.
+    best = np.zeros((h, w), np.int64)
+    key = np.empty((h, w), np.int64)
+    total = np.zeros((h, w), np.float32)
+    for b, rb in enumerate(slices):
+        np.abs(rb, out=rb)
+        np.left_shift(rb.view(np.int32), 8, out=key, dtype=np.int64)
+        key |= 255 - b
+        np.maximum(best, key, out=best)
+        total += rb
+    idx = (255 - (best & 255)).astype(np.int32)
+    dist = np.arange(A)
+    d2 = ((np.minimum(dist, A - dist) * (math.pi / A)) ** 2).astype(np.float32)  # d2[(b - a) mod A]
+    d2 = np.concatenate([d2, d2])
+    base = A - idx
+    var = np.zeros((h, w), np.float32)
+    tmp = np.empty((h, w), np.float32)
+    ii = np.empty((h, w), np.int32)
+    for b, rb in enumerate(slices):  # sum_b |R_b| min{|a - b|, |a - b +- pi|}^2
+        np.add(base, b, out=ii)
+        np.take(d2, ii, out=tmp)
+        tmp *= rb
+        var += tmp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var /= total
+    return idx, var, total
+
+
+def _reduce(chunks: list[np.ndarray], A: int, block_px: int = 32768) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chunks of (C, h, w) responses covering the A bins -> (bin index, Var, sum |R|), each (h, w).
+
+    Works on row blocks of about ``block_px`` pixels so that the per-slice passes stay in cache.
+    """
+    h, w = chunks[0].shape[1:]
+    rows = max(1, block_px // max(w, 1))
+    idx = np.empty((h, w), np.int32)
+    var = np.empty((h, w), np.float32)
+    total = np.empty((h, w), np.float32)
+
+    def run(y: int) -> None:
+        slices = [c[j, y:y + rows] for c in chunks for j in range(c.shape[0])]
+        idx[y:y + rows], var[y:y + rows], total[y:y + rows] = _reduce_block(slices, A)
+
+    starts = range(0, h, rows)
+    if _WORKERS > 1 and len(starts) > 1:  # numpy ufuncs release the GIL: row blocks in threads
+        with ThreadPoolExecutor(_WORKERS) as pool:
+            list(pool.map(run, starts))
+    else:
+        for y in starts:
+            run(y)
+    return idx, var, total
+
+
+def orientation_map(image: np.ndarray, config: OrientationConfig | None = None,
+                    mask: np.ndarray | None = None) -> OrientationMap:
+    """Gabor orientation, variance and confidence of one image.
+
+    Args:
+        image: (H, W, 3) uint8 RGB or (H, W) grey (uint8, or float in [0, 1]).
+        config: filter bank settings (default: the paper's).
+        mask: optional (H, W) hair mask (bool or float in [0, 1]); pixels with mask < 0.5 get
+            angle 0, Var = pi^2 / 12, confidence 0. The filtering itself ignores the mask.
+    Returns:
+        OrientationMap of (H, W) float32 arrays in the image frame.
+    Raises:
+        ValueError for a bad image, mask or config (the message names the problem).
+    """
+    cfg = config or OrientationConfig()
+    cfg.validate()
+    grey = preprocess_grey(image, cfg)
+    H, W = grey.shape
+    hair = None
+    if mask is not None:
+        mk = np.asarray(mask)
+        if mk.shape != (H, W):
+            raise ValueError(f"orientation_map: mask shape {mk.shape} differs from image shape {(H, W)}")
+        mkf = mk.astype(np.float32)
+        if not np.all(np.isfinite(mkf)) or mkf.min() < 0 or mkf.max() > 1:
+            raise ValueError("orientation_map: mask values must be finite and in [0, 1]")
+        hair = mkf >= 0.5
+    A, r = cfg.num_angles, cfg.kernel_size // 2
+    idx = np.zeros((H, W), np.int32)
+    var = np.zeros((H, W), np.float32)
+    total = np.zeros((H, W), np.float32)
+    if cfg.method == "fft" and A * H * W * 4 <= _STACK_BUDGET:
+        tiles, src, halo = [(0, 0, H, W)], grey, 0  # one FFT of the image: exactly 'wrap'
+    else:
+        t = max(H, W) if A * H * W * 4 <= _STACK_BUDGET else _TILE
+        tiles = [(y, x, min(t, H - y), min(t, W - x)) for y in range(0, H, t) for x in range(0, W, t)]
+        src, halo = np.pad(grey, r, mode="wrap"), r
+    for y, x, th, tw in tiles:
+        patch = np.ascontiguousarray(src[y:y + th + 2 * halo, x:x + tw + 2 * halo])
+        if cfg.method == "fft":
+            resp = _responses_fft(patch, cfg, halo)
+        else:
+            resp = _responses_direct(patch, cfg, halo)
+        i, v, s = _reduce(resp, A)
+        idx[y:y + th, x:x + tw], var[y:y + th, x:x + tw], total[y:y + th, x:x + tw] = i, v, s
+    valid = total > cfg.min_response
+    if hair is not None:
+        valid &= hair
+    angle = np.where(valid, idx * np.float32(math.pi / A), 0).astype(np.float32)
+    var = np.where(valid, var, VAR_UNIFORM).astype(np.float32)
+    with np.errstate(divide="ignore"):
+        conf = np.where(valid, np.minimum(1.0 / np.square(var.astype(np.float64)), cfg.confidence_cap), 0.0)
+    return OrientationMap(angle=angle, variance=var, confidence=conf.astype(np.float32))
+
+
+# ----------------------------------------------------------------------------- files
+
+def save_orientation(path: str | Path, omap: OrientationMap, config: OrientationConfig | None = None) -> None:
+    """Write angle / variance / confidence (float32 (H, W)) to an .npz, plus the config as JSON."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"{path}: orientation maps are written as .npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    extra = {"config_json": np.array(json.dumps(asdict(config)))} if config is not None else {}
+    np.savez_compressed(path, angle=omap.angle.astype(np.float32), variance=omap.variance.astype(np.float32),
+                        confidence=omap.confidence.astype(np.float32), convention=np.array(ANGLE_CONVENTION), **extra)
+
+
+def load_orientation(path: str | Path) -> OrientationMap:
+    """Read an .npz written by :func:`save_orientation`; ValueError names the file and key."""
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable .npz orientation map ({e})") from e
+    with data:
+        out = {}
+        for key in ("angle", "variance", "confidence"):
+            if key not in data:
+                raise ValueError(f"{path}: missing key '{key}'")
+            arr = data[key]
+            if arr.ndim != 2 or not np.issubdtype(arr.dtype, np.floating) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{path}: key '{key}' must be a finite (H, W) float array, got {arr.dtype} {arr.shape}")
+            out[key] = arr.astype(np.float32)
+    if not out["angle"].shape == out["variance"].shape == out["confidence"].shape:
+        raise ValueError(f"{path}: keys 'angle', 'variance', 'confidence' have different shapes")
+    if out["angle"].min() < 0 or out["angle"].max() >= math.pi:
+        raise ValueError(f"{path}: key 'angle' must lie in [0, pi)")
+    if out["variance"].min() < 0 or out["confidence"].min() < 0:
+        raise ValueError(f"{path}: keys 'variance' and 'confidence' must be >= 0")
+    return OrientationMap(**out)
+
+
+def orientation_preview(omap: OrientationMap, mask: np.ndarray | None = None,
+                        conf_scale: float | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 RGB colour wheel: hue = 2 a (a and a + pi share a colour; hue 0 = red is
+    a vertical line, cyan a horizontal one), brightness = clip(confidence / conf_scale, 0, 1)
+    (default scale: the 99th percentile of the confidence on the mask), black where mask < 0.5."""
+    H, W = omap.shape
+    show = np.ones((H, W), bool) if mask is None else np.asarray(mask, np.float32) >= 0.5
+    if show.shape != (H, W):
+        raise ValueError(f"orientation_preview: mask shape {show.shape} differs from map shape {(H, W)}")
+    conf = omap.confidence.astype(np.float32)
+    if conf_scale is None:
+        vals = conf[show & (conf > 0)]
+        conf_scale = float(np.percentile(vals, 99)) if vals.size else 1.0
+    val = np.clip(conf / max(conf_scale, 1e-12), 0, 1) * 255.0
+    # OpenCV's 8-bit hue is (hue in degrees) / 2, so hue = 2 a is H = a in degrees, 0..179
+    hsv = np.stack([np.clip(np.floor(np.degrees(omap.angle)), 0, 179), np.full((H, W), 255.0),
+                    np.where(show, np.round(val), 0)], -1).astype(np.uint8)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+
+
+def compute_orientation_dir(scene_dir: str | Path, out_dir: str | Path, config: OrientationConfig | None = None) -> None:
+    """Orientation maps of every view: <scene>/images/NNN.png (+ masks/hair/NNN.png if present)
+    -> <out>/NNN.npz (angle, variance, confidence; ``save_orientation``) and <out>/NNN.png preview.
+
+    Raises:
+        ValueError naming the file: missing images folder, no views, a corrupt image or mask,
+        a mask whose size differs from its image.
+    """
+    cfg = config or OrientationConfig()
+    cfg.validate()
+    scene_dir, out_dir = Path(scene_dir), Path(out_dir)
+    img_dir = scene_dir / "images"
+    if not img_dir.is_dir():
+        raise ValueError(f"{img_dir}: missing images folder")
+    views = sorted(p for p in img_dir.iterdir() if _VIEW.match(p.name))
+    if not views:
+        raise ValueError(f"{img_dir}: no views (expected 000.png, 001.png, ...)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for k, path in enumerate(views):
+        t0 = time.perf_counter()
+        image = read_image(path)
+        mask_path = scene_dir / "masks" / "hair" / path.name
+        mask = read_mask(mask_path) if mask_path.exists() else None
+        if mask is not None and mask.shape != image.shape[:2]:
+            raise ValueError(f"{mask_path}: mask size {mask.shape[::-1]} differs from image {image.shape[1::-1]}")
+        omap = orientation_map(image, cfg, mask)
+        save_orientation(out_dir / f"{path.stem}.npz", omap, cfg)
+        write_image(out_dir / f"{path.stem}.png", orientation_preview(omap, mask))
+        log.info("orientation %d/%d %s: %dx%d in %.2f s", k + 1, len(views), path.name,
+                 image.shape[1], image.shape[0], time.perf_counter() - t0)

@@ -77,16 +77,20 @@ def main(argv: list[str] | None = None) -> dict:
     gt, pred = StrandSet.from_array(gt_arr), StrandSet.from_array(pred_arr)
     t_build = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
+    load_before = os.getloadavg()
+    t0, c0 = time.perf_counter(), time.process_time()
     table = evaluate_strands(pred, gt, "bench", "perturbed", StrandMetricConfig(max_strands=None))
-    t_eval = time.perf_counter() - t0
+    t_eval, c_eval = time.perf_counter() - t0, time.process_time() - c0
+    load_after = os.getloadavg()
 
     print(table.to_string(index=False))
     print(f"evaluate_strands: {t_eval:.2f} s for {args.strands} x {args.points} points a side "
-          f"(hairstyles built in {t_build:.2f} s)")
+          f"(process CPU {c_eval:.2f} s over all threads; hairstyles built in {t_build:.2f} s; "
+          f"1-min load average {load_before[0]:.2f} before, {load_after[0]:.2f} after)")
     result = {
         "strands": args.strands, "points": args.points, "seed": args.seed,
-        "seconds_evaluate": t_eval, "seconds_build": t_build,
+        "seconds_evaluate": t_eval, "cpu_seconds_evaluate": c_eval, "seconds_build": t_build,
+        "loadavg_before": load_before, "loadavg_after": load_after,
         "table": table.to_dict(orient="records"),
         "platform": platform.platform(), "python": sys.version.split()[0], "cpu_count": os.cpu_count(),
         "numpy": np.__version__, "scipy": scipy.__version__,

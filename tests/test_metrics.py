@@ -187,8 +187,8 @@ def test_validation_errors():
         strand_metrics(StrandSet.from_array(bad), good)
     with pytest.raises(ValueError, match="unequal frames"):  # millimetres against metres
         strand_metrics(StrandSet.from_array(grid_strands() * 1000), good)
-    with pytest.raises(ValueError, match="unequal frames"):  # same size, 1 m away
-        strand_metrics(StrandSet.from_array(grid_strands() + 1.0), good)
+    far = strand_metrics(StrandSet.from_array(grid_strands() + 1.0), good)  # same size, 1 m away: scored 0
+    assert (far[["precision", "recall", "fscore"]] == 0).all().all()
     with pytest.raises(ValueError, match="angle"):
         strand_metrics(good, good, StrandMetricConfig(thresholds=((2.0, 120.0),)))
 

@@ -150,8 +150,14 @@ def _resample_uniform(arr: np.ndarray, num_points: int) -> np.ndarray:
     s = np.concatenate([np.zeros((n_str, 1)), np.cumsum(seg, axis=1)], axis=1)  # (N, n)
     total = s[:, -1:]
     target = np.linspace(0.0, 1.0, num_points)[None, :] * total  # (N, L)
-    # index of the segment that holds each target arc length
-    idx = np.clip(np.array([np.searchsorted(si, ti, side="right") for si, ti in zip(s, target)]) - 1, 0, n - 2)
+    # index of the segment that holds each target arc length: one global searchsorted over
+    # strand-offset arc lengths (strand i lives in [2i, 2i + 1] after normalising by its length)
+    safe = np.where(total > 0, total, 1.0)
+    base = 2.0 * np.arange(n_str, dtype=np.float64)[:, None]
+    flat_s = (s / safe + base).ravel()
+    flat_t = (target / safe + base).ravel()
+    idx = np.searchsorted(flat_s, flat_t, side="right").reshape(n_str, num_points) - 1
+    idx = np.clip(idx - (np.arange(n_str) * n)[:, None], 0, n - 2)
     s0 = np.take_along_axis(s, idx, 1)
     s1 = np.take_along_axis(s, idx + 1, 1)
     w = np.where(s1 > s0, (target - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)[..., None]

@@ -21,13 +21,17 @@ The test is exact. A KD-tree on the target points answers the k nearest neighbou
 both conditions (positive) or the k-th neighbour lies beyond ``d`` (negative: every candidate
 was seen). Undecided points are queried again with k doubled up to ``k_cap``, and the last few
 by ``query_ball_point``. The same pass gives the nearest-neighbour distances of the Chamfer
-distance. All positions are in metres (world frame of the two inputs, which must agree);
+distance. The test is symmetric in (p, q), so every passing pair met in the precision pass also
+proves its ground-truth point for recall; the recall pass searches only the rest (and asks the
+proven ones for their nearest neighbour only). Both sides are put in KD-tree leaf order first
+for memory locality. All positions are in metres (world frame of the two inputs, which must agree);
 thresholds and reported distances are in mm.
 """
 
 from __future__ import annotations
 
 import itertools
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +41,7 @@ from scipy.spatial import cKDTree
 from hairlib.io.strandset import StrandSet, resample_strands
 
 _WHERE = "hairlib.metrics.strands"
+log = logging.getLogger(__name__)
 TIDY_COLUMNS: tuple[str, ...] = (
     "subject", "method", "d_mm", "a_deg", "precision", "recall", "fscore",
     "chamfer_pred_to_gt_mm", "chamfer_gt_to_pred_mm", "chamfer_mm",
@@ -236,9 +241,9 @@ def _check_frames(pp: np.ndarray, gp: np.ndarray, r_max_m: float) -> None:
         raise ValueError(f"{_WHERE}: pred and gt extents differ too much ({diag_p:.4g} vs {diag_g:.4g}; "
                          "unequal frames or units? both must be metres in one world frame)")
     gap = np.maximum(lo_p - hi_g, lo_g - hi_p).max()
-    if gap > r_max_m:
-        raise ValueError(f"{_WHERE}: pred and gt bounding boxes are {gap:.4g} apart "
-                         "(unequal frames? both must be metres in one world frame)")
+    if gap > r_max_m:  # scored honestly (all zero), but almost always a frame mix-up: say so
+        log.warning("%s: pred and gt bounding boxes are %.4g m apart: every score will be 0 "
+                    "(unequal frames? both must be metres in one world frame)", _WHERE, gap)
 
 
 def _evaluate(pred: StrandSet, gt: StrandSet, cfg: StrandMetricConfig) -> tuple[pd.DataFrame, dict[str, float]]:

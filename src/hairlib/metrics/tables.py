@@ -70,11 +70,12 @@ def paper_table(df: pd.DataFrame, average_subjects: bool = False) -> pd.DataFram
     if df.empty:
         raise ValueError(f"{_WHERE}: paper_table got an empty table")
     work = df.copy()
+    work["subject"], work["method"] = work["subject"].astype(str), work["method"].astype(str)
     work["threshold"] = [threshold_label(d, a) for d, a in zip(work["d_mm"], work["a_deg"])]
     order = work[["d_mm", "a_deg", "threshold"]].drop_duplicates().sort_values(["d_mm", "a_deg"], kind="stable")
     labels = list(dict.fromkeys(order["threshold"]))
     keys = ["method"] if average_subjects else ["subject", "method"]
-    rows = list(dict.fromkeys(map(tuple, work[keys].astype(str).to_numpy())))
+    rows = list(dict.fromkeys(map(tuple, work[keys].to_numpy())))
     grouped = work.groupby(keys + ["threshold"], sort=False)[[m for m, _ in METRICS]].mean()
     columns = pd.MultiIndex.from_product([[name for _, name in METRICS], labels], names=["metric", "threshold"])
     index = pd.Index([r[0] for r in rows], name="method") if average_subjects else \

@@ -28,6 +28,7 @@ from typing import Literal
 import numpy as np
 
 import hairlib
+from hairlib.head.model import HeadModel
 from hairlib.io.scene_types import Camera
 from hairlib.io.strandset import StrandSet
 from hairlib.synth.cameras import LAYOUTS, camera_rig, distance_for_sphere
@@ -130,7 +131,7 @@ class SubjectGeometry:
         radius: the head sphere the cameras frame and the scale_mat normalises.
     """
 
-    head: object
+    head: HeadModel
     betas: np.ndarray
     vertices: np.ndarray
     landmarks3d: np.ndarray

@@ -15,14 +15,34 @@ import numpy as np
 log = logging.getLogger("hairlib")
 
 
+class _Tee:
+    """A text stream writing to several streams (stderr and the job's log file)."""
+
+    def __init__(self, *streams) -> None:
+        self.streams = streams
+
+    def write(self, text: str) -> int:
+        for s in self.streams:
+            s.write(text)
+            s.flush()
+        return len(text)
+
+    def flush(self) -> None:
+        for s in self.streams:
+            s.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
 def setup_logging(log_path: str | Path | None = None, level: int = logging.INFO) -> None:
-    """Log to stderr and, when given, to ``log_path`` (Snakemake's ``log:`` file)."""
-    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    """Send logging and everything written to stderr (tracebacks included) to stderr and,
+    when given, to ``log_path`` (Snakemake's ``log:`` file)."""
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
-        handlers.append(logging.FileHandler(log_path, mode="w"))
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s", handlers=handlers,
-                        force=True)
+        sys.stderr = _Tee(sys.__stderr__, open(log_path, "w", buffering=1))  # noqa: SIM115 - lives as long as the job
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+                        handlers=[logging.StreamHandler(sys.stderr)], force=True)
 
 
 def _atomic_dir(out_dir: Path):
@@ -48,6 +68,9 @@ def synthetic_subject(out_dir: str | Path, settings: dict[str, Any], *, layout: 
     """
     from .synth.subject import SyntheticSubjectConfig, generate_subject
 
+    settings = dict(settings)
+    if "rig" in settings:  # the config calls the camera layout 'rig' ('layout' is scene vs h3ds)
+        settings["layout"] = settings.pop("rig")
     fields = SyntheticSubjectConfig.__dataclass_fields__
     unknown = sorted(set(settings) - set(fields))
     if unknown:

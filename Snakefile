@@ -10,11 +10,13 @@ configfile: "config.yaml"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/scene.smk"
+include: "workflow/rules/preprocess.smk"
 include: "workflow/rules/evaluate.smk"
 
 
 rule all:
     input:
         scenes=expand("results/{subject}/scene", subject=SUBJECT_IDS),
+        orientation=expand("results/{subject}/orientation", subject=SUBJECT_IDS),
         tables=TABLE_OUTPUTS,
     default_target: True

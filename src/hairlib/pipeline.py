@@ -212,3 +212,19 @@ def tables(csvs: Sequence[str | Path], out_csv: str | Path, out_md: str | Path, 
 
     write_tables([Path(c) for c in csvs], Path(out_csv), Path(out_md), Path(out_tex))
     log.info("tables written: %s, %s, %s", out_csv, out_md, out_tex)
+
+
+def orientation(scene_dir: str | Path, out_dir: str | Path) -> Path:
+    """Rule ``orientation``: Gabor orientation maps of every view (``hairlib.preprocess.orientation``),
+    written to a temporary sibling and renamed when complete."""
+    from .preprocess.orientation import compute_orientation_dir
+
+    out_dir = Path(out_dir)
+    tmp = _atomic_dir(out_dir)
+    try:
+        compute_orientation_dir(scene_dir, tmp)
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return out_dir

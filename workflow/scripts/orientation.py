@@ -1,0 +1,5 @@
+"""Rule orientation: Gabor orientation maps (angle, variance, confidence) per view."""
+from hairlib.pipeline import orientation, setup_logging
+
+setup_logging(snakemake.log[0])
+orientation(snakemake.input.scene, snakemake.output.maps)

@@ -187,15 +187,35 @@ class HeadModel:
         np.savez_compressed(path, **arrays, name=np.array(self.name), meta_json=np.array(json.dumps(_json_ready(self.meta))))
 
 
-def load_head_model(path: str | Path) -> HeadModel:
-    """Read a model written by :meth:`HeadModel.save` (``.npz``).
+FLAME_LANDMARK_FILES = ("landmark_embedding.npy", "flame_static_embedding.pkl")
+FLAME_SCALP_FILES = ("scalp.npz", "scalp_uv.npz")
 
-    FLAME ``.pkl`` files are not handled yet (NotImplementedError). Bad files raise
+
+def load_head_model(path: str | Path, *, landmarks: str | Path | None = None, scalp: str | Path | None = None,
+                    num_shape: int | None = None) -> HeadModel:
+    """Read a model written by :meth:`HeadModel.save` (``.npz``) or a FLAME ``.pkl``.
+
+    A ``.pkl`` is a FLAME ``generic_model.pkl`` read by :func:`hairlib.head.flame_io.load_flame`;
+    ``landmarks`` / ``scalp`` default to the first of :data:`FLAME_LANDMARK_FILES` /
+    :data:`FLAME_SCALP_FILES` found beside it, ``num_shape`` to all 300 shape components
+    (``landmarks``, ``scalp`` and ``num_shape`` apply to ``.pkl`` only). Bad files raise
     ValueError naming the file and the offending key.
     """
     path = Path(path)
     if path.suffix == ".pkl":
-        raise NotImplementedError("FLAME .pkl loading: issue #3")
+        from hairlib.head.flame_io import load_flame
+
+        def beside(given, names, what):
+            if given is not None:
+                return Path(given)
+            for n in names:
+                if (path.parent / n).is_file():
+                    return path.parent / n
+            raise ValueError(f"{path}: FLAME model needs a {what} file: none given and none of {list(names)} "
+                             f"beside it")
+
+        return load_flame(path, beside(landmarks, FLAME_LANDMARK_FILES, "landmark embedding"),
+                          beside(scalp, FLAME_SCALP_FILES, "scalp region"), num_shape=num_shape)
     if path.suffix != ".npz":
         raise ValueError(f"{path}: unsupported head model format '{path.suffix}' (expected .npz)")
     if not path.is_file():

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from pykdtree.kdtree import KDTree
 from scipy.spatial import cKDTree
 
 from hairlib.io.strandset import StrandSet, resample_strands
@@ -103,7 +104,7 @@ def correct_points(
     target_points: np.ndarray,
     target_tangents: np.ndarray,
     thresholds: tuple[tuple[float, float], ...],
-    k0: int = 8,
+    k0: int = 4,
     k_cap: int = 64,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exact per-point correctness test and nearest-neighbour distance.
@@ -112,8 +113,8 @@ def correct_points(
         query_points: (n, 3) metres. query_tangents: (n, 3) undirected unit tangents.
         target_points: (m, 3) metres, same frame. target_tangents: (m, 3).
         thresholds: T pairs (d in mm, a in deg).
-        k0: first number of neighbours asked for; doubled for undecided points up to k_cap,
-            beyond which ``query_ball_point`` settles the rest.
+        k0: first number of neighbours asked for in the tangent-augmented space; doubled for
+            undecided points up to k_cap, beyond which ``query_ball_point`` settles the rest.
     Returns:
         correct: (n, T) bool, some target point q has ``|p - q| <= d`` and
             ``arccos|t_p . t_q| < a``; nn_dist: (n,) float64 distance to the nearest target point, metres.
@@ -127,55 +128,94 @@ def correct_points(
                          f"{len(tp)} target points / {len(tt)} tangents (targets must be non-empty)")
     if k0 < 1 or k_cap < k0:
         raise ValueError(f"{_WHERE}: need 1 <= k0 <= k_cap, got k0={k0}, k_cap={k_cap}")
-    correct, nn, _ = _search(qp, qt, _tree(tp), tp, tt, thresholds, k0=k0, k_cap=k_cap)
+    correct, nn, _ = _search(qp, qt, _Targets(tp, tt, thresholds), thresholds, k0=k0, k_cap=k_cap)
     return correct, nn
 
 
-def _tree(points: np.ndarray) -> cKDTree:
-    # an unbalanced (sliding midpoint) tree builds about twice as fast and queries as fast here
-    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+def _lambda(thresholds: tuple[tuple[float, float], ...]) -> float:
+    """Weight (metres) of the tangent in the 6D search space (p, lambda t).
+
+    A pair passing (d, a) lies within 6D distance sqrt(d^2 + lambda^2 (2 - 2 cos a)); lambda balances
+    the two terms over the thresholds (5.8 mm for the paper's 2/20, 3/30, 4/40), times 0.7, which
+    decided the most points per neighbour on procedural hair.
+    """
+    d = np.array([d for d, _ in thresholds]) * 1e-3
+    c = 2.0 - 2.0 * np.cos(np.deg2rad(np.array([a for _, a in thresholds])))
+    return 0.7 * float(np.sqrt(np.mean(d**2 / c)))
 
 
-def _spatially_ordered(points: np.ndarray, tangents: np.ndarray) -> tuple[np.ndarray, np.ndarray, cKDTree]:
-    """Points and tangents permuted into KD-tree leaf order, and the tree built on the permuted points."""
-    order = _tree(points).indices
-    points, tangents = points[order], tangents[order]
-    return points, tangents, _tree(points)
+class _Targets:
+    """The target side of the search: points, tangents and the trees built on them.
+
+    ``tree3``: 3D float64 KD-tree (exact nearest neighbour, Chamfer). ``tree6``: float32 KD-tree over
+    the 2m points ``(q, +lambda t_q)`` and ``(q, -lambda t_q)`` (undirected tangents), so that
+    ``min_s |(p, lambda t_p) - (q, s lambda t_q)|^2 = |p - q|^2 + lambda^2 (|t_p|^2 + |t_q|^2 - 2 |t_p . t_q|)``.
+    """
+
+    def __init__(self, points: np.ndarray, tangents: np.ndarray, thresholds: tuple[tuple[float, float], ...]):
+        self.points, self.tangents, self.m = points, tangents, len(points)
+        self.lam = _lambda(thresholds)
+        self.t2max = float(np.einsum("mc,mc->m", tangents, tangents).max())
+        self.scale = float(np.abs(points).max()) + self.lam * np.sqrt(self.t2max)
+        self.tree3 = KDTree(np.ascontiguousarray(points, dtype=np.float64))
+        six = np.empty((2 * self.m, 6), dtype=np.float32)
+        six[: self.m, :3] = six[self.m:, :3] = points
+        np.multiply(tangents, self.lam, out=six[: self.m, 3:])
+        np.negative(six[: self.m, 3:], out=six[self.m:, 3:])
+        self.tree6 = KDTree(six)
+        self.points_pad = np.concatenate([points, np.zeros((1, 3))], 0)  # index m = "no neighbour"
+        self.tangents_pad = np.concatenate([tangents, np.zeros((1, 3))], 0)  # zero tangent: never passes
+        self._ball_tree: cKDTree | None = None
+
+    @property
+    def ball_tree(self) -> cKDTree:
+        """3D scipy tree for the last ball queries, built on first use."""
+        if self._ball_tree is None:
+            self._ball_tree = cKDTree(self.points, balanced_tree=False, compact_nodes=False)
+        return self._ball_tree
 
 
-def _search(qp: np.ndarray, qt: np.ndarray, tree: cKDTree, tp: np.ndarray, tt: np.ndarray,
-            thresholds: tuple[tuple[float, float], ...], known: np.ndarray | None = None,
-            k0: int = 8, k_cap: int = 64, mark_hits: bool = False,
+def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tuple[float, float], ...],
+            known: np.ndarray | None = None, k0: int = 4, k_cap: int = 64, mark_hits: bool = False,
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The exact search behind ``correct_points``.
 
-    ``known`` (n, T) marks query points already proven correct (a passing pair found from the
-    other side: the test is symmetric); those thresholds are not searched again, and a point
-    known at every threshold only gets its nearest-neighbour distance. With ``mark_hits`` the
-    (m, T) target points that took part in a passing pair are returned as well.
+    Candidates come from the 6D tree; both conditions are then tested in float64 on the original
+    points and tangents, so a passing candidate proves a point correct exactly. A point is proven
+    wrong at (d, a) when its k-th 6D neighbour lies beyond ``R = sqrt(d^2 + lambda^2 (|t_p|^2 +
+    max|t_q|^2 - 2 cos a))`` (plus a float32 error margin): every passing pair lies within R, so all
+    were seen. ``known`` (n, T) marks query points already proven correct (a passing pair found from
+    the other side: the test is symmetric); those thresholds are not searched again. With
+    ``mark_hits`` the (m, T) target points that took part in a passing pair are returned as well.
     """
     d_m = np.array([d for d, _ in thresholds], dtype=np.float64) * 1e-3  # (T,) metres
     cos_a = np.cos(np.deg2rad(np.array([a for _, a in thresholds], dtype=np.float64)))
     bound = float(d_m.max()) * (1.0 + 1e-9) + 1e-12  # cKDTree's bound is strict; the test is |p - q| <= d
-    n, m, n_thr = len(qp), len(tp), len(d_m)
-    tt_pad = np.concatenate([tt, np.zeros((1, 3))], 0)  # index m = "no neighbour"
+    n, m, n_thr, lam = len(qp), tg.m, len(d_m), tg.lam
     correct = np.zeros((n, n_thr), dtype=bool) if known is None else known.astype(bool, copy=True)
-    nn = np.full(n, np.inf)
+    nn = np.empty(n)
     hits = np.zeros((m + 1, n_thr), dtype=bool) if mark_hits else None
+    qt2 = np.einsum("nc,nc->n", qt, qt)
+    # float32 error of a 6D distance: coordinates rounded and differenced in float32 (absolute) and
+    # squares summed in float32 (relative); both bounded with a wide margin
+    slack = 1e-6 * max(tg.scale, float(np.abs(qp).max(initial=0.0)) + lam * float(np.sqrt(qt2.max(initial=0.0))))
 
     for s in range(0, n, _CHUNK):
         e = min(s + _CHUNK, n)
-        full = s + np.flatnonzero(correct[s:e].all(axis=1))
-        if full.size:  # a passing target lies within max d, so the bounded query finds the nearest
-            nn[full] = tree.query(qp[full], k=1, distance_upper_bound=bound, workers=-1)[0]
-        todo = s + np.flatnonzero(~correct[s:e].all(axis=1))  # global indices still undecided somewhere
-        k, first = min(k0, m), True
+        nn[s:e] = tg.tree3.query(np.ascontiguousarray(qp[s:e]), k=1)[0]
+        # a zero query tangent passes no angle test: nothing to search
+        todo = s + np.flatnonzero(~correct[s:e].all(axis=1) & (qt2[s:e] > 0))
+        k = min(k0, 2 * m)
         while todo.size:
-            dist, idx = tree.query(qp[todo], k=k, distance_upper_bound=bound, workers=-1)
-            dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k)
-            if first:
-                nn[todo], first = dist[:, 0], False
-            cos = np.abs(np.einsum("nkc,nc->nk", tt_pad[idx], qt[todo]))  # (n, k) |t_p . t_q|
+            q6 = np.empty((len(todo), 6), dtype=np.float32)
+            q6[:, :3], q6[:, 3:] = qp[todo], lam * qt[todo]
+            r2 = d_m**2 + lam**2 * (qt2[todo, None] + tg.t2max - 2.0 * cos_a)  # (n, T) squared 6D radii
+            radius = np.sqrt(np.maximum(r2, 0.0)) * (1.0 + 1e-5) + slack
+            d6, i6 = tg.tree6.query(q6, k=k, distance_upper_bound=float(radius.max()) * (1.0 + 1e-6))
+            d6, i6 = d6.reshape(len(todo), k), i6.reshape(len(todo), k).astype(np.int64)
+            idx = np.where(i6 < 2 * m, i6 % m, m)
+            dist = np.linalg.norm(tg.points_pad[idx] - qp[todo][:, None, :], axis=2)  # (n, k) float64
+            cos = np.abs(np.einsum("nkc,nc->nk", tg.tangents_pad[idx], qt[todo]))  # (n, k) |t_p . t_q|
             pos = correct[todo]
             for j in range(n_thr):
                 ok = (dist <= d_m[j]) & (cos > cos_a[j])  # (n, k): both tests on the same q
@@ -183,23 +223,21 @@ def _search(qp: np.ndarray, qt: np.ndarray, tree: cKDTree, tp: np.ndarray, tt: n
                 if hits is not None:
                     hits[idx[ok], j] = True
             correct[todo] = pos
-            # decided: positive, or the k-th neighbour lies beyond d (every candidate was seen)
-            decided = pos | (dist[:, -1:] > d_m) if k < m else np.ones_like(pos)
+            # decided: positive, or the k-th 6D neighbour lies beyond R (every candidate was seen)
+            decided = pos | (d6[:, -1:] > radius) if k < 2 * m else np.ones_like(pos)
             todo = todo[~decided.all(axis=1)]
             if todo.size and 2 * k > k_cap:
-                correct[todo] |= _ball(tree, qp[todo], qt[todo], tp, tt, d_m, cos_a, bound, hits)
+                correct[todo] |= _ball(tg, qp[todo], qt[todo], d_m, cos_a, bound, hits)
                 break
-            k = min(2 * k, m)
-        far = s + np.flatnonzero(~np.isfinite(nn[s:e]))  # nearest target beyond max d (for Chamfer)
-        if far.size:
-            nn[far] = tree.query(qp[far], k=1, workers=-1)[0]
+            k = min(2 * k, 2 * m)
     return correct, nn, None if hits is None else hits[:m]
 
 
-def _ball(tree: cKDTree, p: np.ndarray, t: np.ndarray, tp: np.ndarray, tt: np.ndarray, d_m: np.ndarray,
-          cos_a: np.ndarray, r: float, hits: np.ndarray | None) -> np.ndarray:
+def _ball(tg: _Targets, p: np.ndarray, t: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray, r: float,
+          hits: np.ndarray | None) -> np.ndarray:
     """(n, T) correctness of the last undecided points from every target point within ``r``."""
-    lists = tree.query_ball_point(p, r, workers=-1, return_sorted=False)
+    tp, tt = tg.points, tg.tangents
+    lists = tg.ball_tree.query_ball_point(p, r, workers=-1, return_sorted=False)
     lengths = np.fromiter((len(nb) for nb in lists), dtype=np.int64, count=len(lists))
     flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
     rows = np.repeat(np.arange(len(p)), lengths)
@@ -212,6 +250,20 @@ def _ball(tree: cKDTree, p: np.ndarray, t: np.ndarray, tp: np.ndarray, tt: np.nd
         if hits is not None:
             hits[flat[ok[:, j]], j] = True
     return pos
+
+
+def _spatial_order(points: np.ndarray, cell: float = 0.004) -> np.ndarray:
+    """(P,) permutation sorting points by a Morton (Z-order) code of ``cell``-metre voxels.
+
+    Queries that follow each other and the data they visit then lie close in memory.
+    """
+    v = np.floor((points - points.min(axis=0)) / cell).astype(np.int64)
+    np.clip(v, 0, (1 << 21) - 1, out=v)
+    code = np.zeros(len(points), dtype=np.int64)
+    for bit in range(int(v.max(initial=0)).bit_length()):
+        for axis in range(3):
+            code |= ((v[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable")
 
 
 def _prepare(strands: StrandSet, side: str, side_id: int, cfg: StrandMetricConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -252,14 +304,15 @@ def _evaluate(pred: StrandSet, gt: StrandSet, cfg: StrandMetricConfig) -> tuple[
     gp, gt_t = _prepare(gt, "gt", 1, cfg)
     thr = tuple((float(d), float(a)) for d, a in cfg.thresholds)
     _check_frames(pp, gp, max(d for d, _ in thr) * 1e-3)
-    # Points in KD-tree leaf order: queries that follow each other and the data they visit lie close
-    # in memory, which about halves the search time on 5M points. Only means are reported, so the
-    # order of the points does not matter otherwise.
-    pp, pt, tree_p = _spatially_ordered(pp, pt)
-    gp, gt_t, tree_g = _spatially_ordered(gp, gt_t)
+    # Points in Z order: queries that follow each other and the data they visit lie close in memory.
+    # Only means are reported, so the order of the points does not matter otherwise.
+    order = _spatial_order(pp)
+    pp, pt = pp[order], pt[order]
+    order = _spatial_order(gp)
+    gp, gt_t = gp[order], gt_t[order]
     # precision: pred -> gt; every passing pair found there also proves its gt point for recall
-    ok_p, nn_p, gt_hit = _search(pp, pt, tree_g, gp, gt_t, thr, mark_hits=True)
-    ok_r, nn_r, _ = _search(gp, gt_t, tree_p, pp, pt, thr, known=gt_hit)  # recall: gt -> pred
+    ok_p, nn_p, gt_hit = _search(pp, pt, _Targets(gp, gt_t, thr), thr, mark_hits=True)
+    ok_r, nn_r, _ = _search(gp, gt_t, _Targets(pp, pt, thr), thr, known=gt_hit)  # recall: gt -> pred
     P = 100.0 * ok_p.mean(axis=0)
     R = 100.0 * ok_r.mean(axis=0)
     F = np.where(P + R > 0, 2.0 * P * R / np.where(P + R > 0, P + R, 1.0), 0.0)

@@ -18,5 +18,6 @@ rule all:
     input:
         scenes=expand("results/{subject}/scene", subject=SUBJECT_IDS),
         orientation=expand("results/{subject}/orientation", subject=SUBJECT_IDS),
+        head=expand("results/{subject}/head", subject=SUBJECT_IDS),
         tables=TABLE_OUTPUTS,
     default_target: True

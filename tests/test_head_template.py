@@ -155,8 +155,8 @@ def test_save_load_roundtrip(head, tmp_path):
 
 
 def test_load_errors(head, tmp_path):
-    with pytest.raises(NotImplementedError, match="issue #3"):
-        load_head_model(tmp_path / "generic_model.pkl")
+    with pytest.raises((ValueError, FileNotFoundError), match=r"generic_model\.pkl"):
+        load_head_model(tmp_path / "generic_model.pkl")  # missing file: named
     bad = tmp_path / "bad.npz"
     np.savez(bad, v_template=head.v_template)
     with pytest.raises(ValueError, match=r"bad\.npz.*missing key"):

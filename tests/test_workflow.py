@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -48,11 +49,13 @@ def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
     assert off.loc[2.0, "fscore"] < 99.0
     assert off.loc[3.0, "fscore"] > 99.99 and off.loc[4.0, "fscore"] > 99.99
     assert 0.0 < off["chamfer_mm"].iloc[0] <= 2.5 + 1e-3
-    for rule in ("synthetic_subject", "orientation", "baseline", "evaluate_strands", "tables"):
+    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "baseline", "evaluate_strands", "tables"):
         assert any((tmp_path / "logs" / rule).iterdir()), rule
         assert any((tmp_path / "benchmarks" / rule).iterdir()), rule
     assert "2/20" in (tmp_path / "results/tables/strands.md").read_text()
-    assert len(list((tmp_path / "results/s1/orientation").glob("*.npz"))) == 4
+    assert len(list((tmp_path / "results/s1/orientation").glob("*.npz"))) == 8
+    fit = json.loads((tmp_path / "results/s1/head/fit.json").read_text())
+    assert fit["mean_error_px"] < 5.0 and len(fit["views_used"]) >= 2
 
     # nothing to do on a second run
     p = _run(tmp_path, "-n")
@@ -90,5 +93,5 @@ def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, key: str) 
 def test_dry_run_lists_the_dag(tmp_path: Path) -> None:
     _write_config(tmp_path, {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}]})
     out = _run(tmp_path, "-n").stdout
-    for rule in ("synthetic_subject", "orientation", "baseline", "evaluate_strands", "tables"):
+    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "baseline", "evaluate_strands", "tables"):
         assert rule in out

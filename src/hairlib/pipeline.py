@@ -228,3 +228,46 @@ def orientation(scene_dir: str | Path, out_dir: str | Path) -> Path:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return out_dir
+
+
+def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dict[str, Any]) -> Path:
+    """Rule ``landmarks``: 68-point iBUG landmarks of every view (``hairlib.preprocess.landmarks``)."""
+    from .preprocess.landmarks import detect_landmarks_dir
+
+    out_dir = Path(out_dir)
+    tmp = _atomic_dir(out_dir)
+    try:
+        lmk = detect_landmarks_dir(scene_dir, tmp, backend, **options)
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    log.info("landmarks (%s): faces in %d of %d views", backend, int(lmk.has_face.sum()), len(lmk.has_face))
+    return out_dir
+
+
+def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, model_cfg: dict[str, Any], *,
+             device: str = "auto") -> Path:
+    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view."""
+    from .device import resolve_device
+    from .head.fit import fit_head_dir
+    from .head.model import load_head_model
+
+    spec = model_cfg.get("model", "template")
+    if spec == "template":
+        model = None
+    else:
+        if not Path(spec).is_file():
+            raise ValueError(f"config key 'head.model': {spec!r} is neither 'template' nor an existing file")
+        model = load_head_model(spec, landmarks=model_cfg.get("landmark_embedding"), scalp=model_cfg.get("scalp"))
+    out_dir = Path(out_dir)
+    tmp = _atomic_dir(out_dir)
+    try:
+        fit = fit_head_dir(scene_dir, landmarks_dir, tmp, model=model,
+                           device=str(resolve_device(device)), silhouette=bool(model_cfg.get("silhouette", False)))
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    log.info("head fit written to %s (%s)", out_dir, type(fit).__name__)
+    return out_dir

@@ -18,7 +18,7 @@ ProfileName = Literal["test", "preview", "paper"]
 
 PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     "test": {
-        "synthetic": {"num_strands": 1000, "num_views": 4, "width": 96, "height": 96, "spp": 4},
+        "synthetic": {"num_strands": 1000, "num_views": 8, "width": 96, "height": 96, "spp": 4},
         "evaluation": {"max_strands": 1000},
     },
     "preview": {

@@ -61,6 +61,24 @@ def synthetic_settings(wildcards):
 BASELINES = ("gt", "gt_offset")
 
 
+def landmark_backend(sid):
+    backend = SUBJECTS[sid]["landmarks"]["backend"]
+    if backend == "auto":
+        return "synthetic" if SUBJECTS[sid]["kind"] == "synthetic" else "mediapipe"
+    return backend
+
+
+def landmark_options(sid):
+    lm, backend = SUBJECTS[sid]["landmarks"], landmark_backend(sid)
+    if backend == "synthetic":
+        return {"noise_px": float(lm["noise_px"]), "seed": int(config["seed"])}
+    if backend == "provided":
+        if "path" not in lm:
+            raise ValueError(f"config key 'subjects[{sid}].landmarks.path' is required for backend 'provided'")
+        return {"landmarks_dir": lm["path"]}
+    return {"venv": config["mediapipe_venv"]}
+
+
 def evaluation_settings():
     out = resolve_profile(PROFILE, "evaluation", {k: EVAL.get(k) for k in ("max_strands",)})
     out.update(thresholds=[list(map(float, t)) for t in EVAL["thresholds"]], num_points=EVAL["num_points"])

@@ -18,3 +18,44 @@ rule orientation:
         mem_mb=4000,
     script:
         "../scripts/orientation.py"
+
+
+rule landmarks:
+    input:
+        scene="results/{subject}/scene",
+    output:
+        landmarks=directory("results/{subject}/landmarks"),
+    params:
+        backend=lambda wc: landmark_backend(wc.subject),
+        options=lambda wc: landmark_options(wc.subject),
+        code=code_hash("preprocess", "io"),
+    log:
+        "logs/landmarks/{subject}.log",
+    benchmark:
+        "benchmarks/landmarks/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+    script:
+        "../scripts/landmarks.py"
+
+
+rule head:
+    input:
+        scene="results/{subject}/scene",
+        landmarks="results/{subject}/landmarks",
+    output:
+        head=directory("results/{subject}/head"),
+    params:
+        model=config["head"],
+        device=config["device"],
+        code=code_hash("head", "io", "preprocess"),
+    log:
+        "logs/head/{subject}.log",
+    benchmark:
+        "benchmarks/head/{subject}.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+    script:
+        "../scripts/head.py"

@@ -48,6 +48,28 @@ properties:
         path:
           description: Input folder or file for 'multiview', 'h3ds' and 'video' subjects (absolute, or relative to the working directory).
           type: string
+        landmarks:
+          description: How 2D facial landmarks (68-point iBUG layout) are obtained for this subject.
+          type: object
+          additionalProperties: false
+          default: {}
+          properties:
+            backend:
+              description: >
+                'auto' (synthetic for synthetic subjects, mediapipe otherwise), 'synthetic'
+                (projected ground truth with pixel noise), 'provided' (NNN.txt / NNN.npy files in
+                'path'), 'mediapipe' (face mesh mapped to 68 points, in its own venv).
+              type: string
+              enum: [auto, synthetic, provided, mediapipe]
+              default: auto
+            path:
+              description: Folder of NNN.txt (68 lines 'x y [confidence]') or NNN.npy files, for 'provided'.
+              type: string
+            noise_px:
+              description: Gaussian pixel noise of the 'synthetic' backend.
+              type: number
+              minimum: 0
+              default: 2.0
         synthetic:
           description: Generator settings for 'synthetic' subjects (ignored for other kinds); unset sizes come from the profile.
           type: object
@@ -115,6 +137,34 @@ properties:
               type: integer
               minimum: 0
               default: 0
+  head:
+    description: The head model fitted to every subject's landmarks (issue #3).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      model:
+        description: >
+          'template' (hairlib's procedural bust in FLAME layout, shipped), or the path of a
+          FLAME generic_model.pkl or of a head model .npz in hairlib's FLAME layout.
+        type: string
+        default: template
+      landmark_embedding:
+        description: FLAME landmark embedding (.npy/.npz); default landmark_embedding.npy beside the model.
+        type: string
+      scalp:
+        description: Scalp region and UV (.npz with scalp_faces or scalp_vertex_idx, and scalp_uv); default scalp.npz beside the model.
+        type: string
+      silhouette:
+        description: Add the bust-mask silhouette term to the landmark fit (slower; fits neck and shoulders too).
+        type: boolean
+        default: false
+  mediapipe_venv:
+    description: >
+      Separate virtual environment with mediapipe 0.10.21 for the 'mediapipe' landmark backend
+      (it pins numpy < 2, so it cannot share the main one); `make` creates it when a subject uses that backend.
+    type: string
+    default: .venv-mediapipe
   evaluation:
     description: How strands are scored against ground truth.
     type: object

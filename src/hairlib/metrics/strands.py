@@ -48,6 +48,7 @@ TIDY_COLUMNS: tuple[str, ...] = (
     "chamfer_pred_to_gt_mm", "chamfer_gt_to_pred_mm", "chamfer_mm",
 )
 METRIC_COLUMNS: tuple[str, ...] = ("d_mm", "a_deg", "precision", "recall", "fscore")
+_MODE = ['3d', 4]
 _CHUNK = 1 << 18  # query points per KD-tree call: bounds memory to ~100 MB at k = 8
 
 
@@ -202,11 +203,25 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
 
     for s in range(0, n, _CHUNK):
         e = min(s + _CHUNK, n)
-        nn[s:e] = tg.tree3.query(np.ascontiguousarray(qp[s:e]), k=1)[0]
-        # a zero query tangent passes no angle test: nothing to search
-        todo = s + np.flatnonzero(~correct[s:e].all(axis=1) & (qt2[s:e] > 0))
-        k = min(k0, 2 * m)
-        while todo.size:
+        full = s + np.flatnonzero(correct[s:e].all(axis=1))
+        if full.size:  # a passing target lies within max d, so the bounded query finds the nearest
+            nn[full] = tg.tree3.query(qp[full], k=1, distance_upper_bound=bound)[0]
+        todo = s + np.flatnonzero(~correct[s:e].all(axis=1))  # global indices still undecided somewhere
+        k = min(k0 if _MODE[0] == "3d" else 1, m)  # first pass: the k0 nearest in 3D, which also give the nearest-neighbour distance
+        dist, idx = tg.tree3.query(qp[todo], k=k, distance_upper_bound=bound)
+        dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k).astype(np.int64)
+        nn[todo] = dist[:, 0]
+        pos = _test(tg, idx, qp[todo], qt[todo], d_m, cos_a, correct[todo], hits)
+        correct[todo] = pos
+        # decided: positive, the k-th 3D neighbour beyond d (every candidate was seen), or a zero
+        # query tangent (it passes no angle test)
+        decided = pos | (dist[:, -1:] > d_m) | (qt2[todo, None] == 0) if k < m else np.ones_like(pos)
+        todo = todo[~decided.all(axis=1)]
+        k = min(2 * k if _MODE[0] == "3d" else _MODE[1], 2 * m)
+        while todo.size:  # then the 6D passes, k doubled each time
+            if k > k_cap:
+                correct[todo] |= _ball(tg, qp[todo], qt[todo], d_m, cos_a, bound, hits)
+                break
             q6 = np.empty((len(todo), 6), dtype=np.float32)
             q6[:, :3], q6[:, 3:] = qp[todo], lam * qt[todo]
             r2 = d_m**2 + lam**2 * (qt2[todo, None] + tg.t2max - 2.0 * cos_a)  # (n, T) squared 6D radii
@@ -214,23 +229,29 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
             d6, i6 = tg.tree6.query(q6, k=k, distance_upper_bound=float(radius.max()) * (1.0 + 1e-6))
             d6, i6 = d6.reshape(len(todo), k), i6.reshape(len(todo), k).astype(np.int64)
             idx = np.where(i6 < 2 * m, i6 % m, m)
-            dist = np.linalg.norm(tg.points_pad[idx] - qp[todo][:, None, :], axis=2)  # (n, k) float64
-            cos = np.abs(np.einsum("nkc,nc->nk", tg.tangents_pad[idx], qt[todo]))  # (n, k) |t_p . t_q|
-            pos = correct[todo]
-            for j in range(n_thr):
-                ok = (dist <= d_m[j]) & (cos > cos_a[j])  # (n, k): both tests on the same q
-                pos[:, j] |= ok.any(axis=1)
-                if hits is not None:
-                    hits[idx[ok], j] = True
+            pos = _test(tg, idx, qp[todo], qt[todo], d_m, cos_a, correct[todo], hits)
             correct[todo] = pos
             # decided: positive, or the k-th 6D neighbour lies beyond R (every candidate was seen)
             decided = pos | (d6[:, -1:] > radius) if k < 2 * m else np.ones_like(pos)
             todo = todo[~decided.all(axis=1)]
-            if todo.size and 2 * k > k_cap:
-                correct[todo] |= _ball(tg, qp[todo], qt[todo], d_m, cos_a, bound, hits)
-                break
             k = min(2 * k, 2 * m)
+        far = s + np.flatnonzero(~np.isfinite(nn[s:e]))  # nearest target beyond max d (for Chamfer)
+        if far.size:
+            nn[far] = tg.tree3.query(qp[far], k=1)[0]
     return correct, nn, None if hits is None else hits[:m]
+
+
+def _test(tg: _Targets, idx: np.ndarray, p: np.ndarray, t: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray,
+          pos: np.ndarray, hits: np.ndarray | None) -> np.ndarray:
+    """(n, T) ``pos`` or-ed with the exact float64 test of the (n, k) candidates ``idx`` (m = none)."""
+    dist = np.linalg.norm(tg.points_pad[idx] - p[:, None, :], axis=2)  # (n, k) float64
+    cos = np.abs(np.einsum("nkc,nc->nk", tg.tangents_pad[idx], t))  # (n, k) |t_p . t_q|
+    for j in range(len(d_m)):
+        ok = (dist <= d_m[j]) & (cos > cos_a[j])  # (n, k): both tests on the same q
+        pos[:, j] |= ok.any(axis=1)
+        if hits is not None:
+            hits[idx[ok], j] = True
+    return pos
 
 
 def _ball(tg: _Targets, p: np.ndarray, t: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray, r: float,

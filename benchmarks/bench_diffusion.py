@@ -1,0 +1,94 @@
+"""Training and sampling speed of the diffusion prior's U-Net per profile size.
+
+    python benchmarks/bench_diffusion.py --profiles test preview --steps 5 --threads 2 --json results/bench_diffusion.json
+
+Times AdamW training steps (EDM loss on random (B, 64, 32, 32) Z_LR) and denoiser evaluations
+(one Heun sampler step = 2 of them) at each profile's U-Net size and batch size; writes the
+iterations per second and machine info as JSON. The ``paper`` size is meant for a GPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import torch
+
+from hairlib.device import resolve_device
+from hairlib.prior.edm import EDMLoss
+from hairlib.prior.train_diffusion import DIFFUSION_PROFILES, build_model, resolve_profile
+
+
+def bench(profile: str, steps: int, device: torch.device, batch: int | None) -> dict:
+    cfg = resolve_profile(profile)
+    bsz = int(batch or cfg["batch_size"])
+    model = build_model(cfg, 0.5, 64).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    loss_fn = EDMLoss(0.5)
+    y = torch.randn(bsz, 64, 32, 32, device=device)
+    mask = torch.ones(32, 32, dtype=torch.bool, device=device)
+
+    def sync():
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+
+    for _ in range(2):  # warm-up
+        loss = loss_fn(model, y, mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    sync()
+    c0, t0 = time.process_time(), time.perf_counter()
+    for _ in range(steps):
+        loss = loss_fn(model, y, mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    sync()
+    train_s, train_cpu = (time.perf_counter() - t0) / steps, (time.process_time() - c0) / steps
+    model.eval()
+    with torch.no_grad():
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            model(y, torch.full((bsz,), 1.0, device=device))
+        sync()
+        eval_s = (time.perf_counter() - t0) / steps
+    return {"profile": profile, "params": sum(p.numel() for p in model.parameters()), "batch_size": bsz,
+            "train_it_per_s": 1.0 / train_s, "train_s_per_it": train_s, "train_cpu_s_per_it": train_cpu,
+            "denoiser_evals_per_s": 1.0 / eval_s, "profile_steps": cfg["steps"],
+            "est_train_minutes": cfg["steps"] * train_s / 60.0}
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--profiles", nargs="+", default=["test", "preview"], choices=sorted(DIFFUSION_PROFILES))
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--batch", type=int, default=None, help="override the profile's batch size")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    device = resolve_device(args.device)
+    rows = [bench(p, args.steps, device, args.batch) for p in args.profiles]
+    for r in rows:
+        print(f"{r['profile']:8s} {r['params'] / 1e6:7.2f} M params, batch {r['batch_size']:3d}: "
+              f"{r['train_it_per_s']:7.3f} train it/s ({r['train_cpu_s_per_it']:.2f} CPU s/it), "
+              f"{r['denoiser_evals_per_s']:7.2f} denoiser evals/s; {r['profile_steps']} steps ~ "
+              f"{r['est_train_minutes']:.1f} min")
+    info = {"machine": platform.machine(), "processor": platform.processor(), "cpu_count": os.cpu_count(),
+            "threads": args.threads, "torch": torch.__version__, "device": str(device),
+            "gpu": torch.cuda.get_device_name(0) if device.type == "cuda" else None,
+            "load_avg": os.getloadavg() if hasattr(os, "getloadavg") else None, "python": platform.python_version()}
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"machine": info, "results": rows}, indent=2))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""Strand VAE training speed: iterations per second at the test / preview / paper model sizes.
+
+    python benchmarks/bench_vae.py --steps 5 --json results/bench_vae.json [--device auto] [--profiles test preview]
+
+Each profile builds its model and batch size from ``VAE_PROFILES``, runs one warm-up step
+and then ``--steps`` timed Adam steps (loss with all terms) on synthetic helix strands.
+Reports wall it/s and CPU seconds per step (the CPU is often shared), plus the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hairlib.device import resolve_device
+from hairlib.prior.train_vae import VAE_PROFILES
+from hairlib.prior.vae import StrandVAE
+
+
+def _batch(n: int, rng: np.random.Generator) -> torch.Tensor:
+    s = np.linspace(0, 1, 100)[None, :]
+    r, f, ln = rng.uniform(0.0, 0.006, (n, 1)), rng.uniform(1, 10, (n, 1)), rng.uniform(0.05, 0.45, (n, 1))
+    pts = np.stack([r * np.cos(2 * np.pi * f * s) - r, r * np.sin(2 * np.pi * f * s), ln * s], -1)
+    return torch.from_numpy(pts.astype(np.float32))
+
+
+def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
+    """Time ``steps`` training steps of the ``profile`` model at its batch size."""
+    cfg = VAE_PROFILES[profile]
+    torch.manual_seed(0)
+    model = StrandVAE(cfg["model"]).to(device).train()
+    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    x = _batch(int(cfg["batch"]), np.random.default_rng(0)).to(device)
+
+    def step() -> float:
+        terms = model.loss(x)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        opt.step()
+        return terms["total"].item()
+
+    step()  # warm-up
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    c0, t0 = time.process_time(), time.perf_counter()
+    for _ in range(steps):
+        step()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"profile": profile, "batch": int(cfg["batch"]), "params": sum(p.numel() for p in model.parameters()),
+            "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,
+            "profile_steps": int(cfg["steps"]), "est_train_wall_s": wall / steps * int(cfg["steps"])}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--device", default="auto")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--profiles", nargs="+", default=["test", "preview", "paper"], choices=sorted(VAE_PROFILES))
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    device = resolve_device(args.device)
+    rows = [bench_profile(p, args.steps, device) for p in args.profiles]
+    for r in rows:
+        print(f"{r['profile']:8s} batch {r['batch']:4d} params {r['params']:>9,d}: {r['it_per_s']:.2f} it/s "
+              f"({r['cpu_s_per_it']:.2f} CPU s/it; {r['profile_steps']} steps ~ {r['est_train_wall_s'] / 60:.1f} min)")
+    out = {"benchmark": "strand_vae", "device": str(device), "threads": torch.get_num_threads(),
+           "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
+                       "torch": torch.__version__,
+                       "gpu": torch.cuda.get_device_name(0) if device.type == "cuda" else None,
+                       "load_avg_1m": os.getloadavg()[0] if hasattr(os, "getloadavg") else None},
+           "results": rows}
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,303 @@
+"""Training of the hairstyle diffusion prior D (EDM on Z_LR), rule ``diffusion_prior``.
+
+Outputs under ``out_dir``: ``diffusion.pt`` (EMA weights, config, sigma_data),
+``checkpoints/diffusion/ckpt_step{N}.pt`` (exact resume), ``curves/diffusion.{csv,png}``,
+``samples/`` (decoded sampled hairstyles) and ``reports/diffusion_eval.{csv,md}``.
+
+Optimiser (supplement): AdamW, lr 1e-4, betas (0.95, 0.999), eps 1e-6, weight decay 1e-3;
+inverse-decay schedule lr = base (1 + step / inv_gamma)^-power (1 - warmup^(step + 1)) with
+inv_gamma 20000, power 1, warmup 0.99 (k-diffusion's InverseLR); EMA of the weights.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hairlib.device import resolve_device
+from hairlib.prior.edm import EDMLoss, EDMPrecond, estimate_sigma_data
+from hairlib.prior.textures import TextureDataset
+from hairlib.prior.training import EMA, CheckpointManager, CurveLogger, LossGuard, atomic_torch_save
+from hairlib.prior.unet import UNet, UNetConfig
+
+log = logging.getLogger(__name__)
+
+_OPT = {"lr": 1e-4, "betas": (0.95, 0.999), "eps": 1e-6, "weight_decay": 1e-3,
+        "inv_gamma": 20000.0, "power": 1.0, "warmup": 0.99}
+#: Sizes per profile (the lead moves this into hairlib.profiles).
+DIFFUSION_PROFILES: dict[str, dict[str, Any]] = {
+    "test": {"unet": {"model_channels": 16, "channel_mult": (1, 2), "num_blocks": 1, "attn_resolutions": (16,),
+                      "dropout": 0.0}, "batch_size": 8, "steps": 60, "ema_decay": 0.9, "checkpoint_every": 20,
+             "log_every": 5, "num_samples": 2, "sample_steps": 6, "eval_textures": 2, **_OPT, "lr": 1e-3,
+             "warmup": 0.9},
+    "preview": {"unet": {"model_channels": 32, "channel_mult": (1, 2, 2), "num_blocks": 1, "attn_resolutions": (8,),
+                         "dropout": 0.0}, "batch_size": 16, "steps": 800, "ema_decay": 0.995,
+                "checkpoint_every": 200, "log_every": 10, "num_samples": 4, "sample_steps": 18,
+                "eval_textures": 8, **_OPT, "lr": 3e-4, "warmup": 0.98},
+    # EDM's DDPM++ CIFAR-10 32x32 network with the paper's optimiser.
+    "paper": {"unet": {"model_channels": 128, "channel_mult": (1, 2, 2), "num_blocks": 4, "attn_resolutions": (16,),
+                       "dropout": 0.1}, "batch_size": 64, "steps": 200_000, "ema_decay": 0.9999,
+              "checkpoint_every": 5000, "log_every": 100, "num_samples": 16, "sample_steps": 18,
+              "eval_textures": 32, **_OPT},
+}
+HELD_OUT_FRACTION = 0.1
+
+
+def inverse_lr_factor(step: int, inv_gamma: float = 20000.0, power: float = 1.0, warmup: float = 0.99) -> float:
+    """lr / base_lr at optimisation step ``step`` (0-based): (1 + step/inv_gamma)^-power (1 - warmup^(step+1))."""
+    return (1.0 + step / inv_gamma) ** (-power) * (1.0 - warmup ** (step + 1))
+
+
+class InverseLR(torch.optim.lr_scheduler.LRScheduler):
+    """Inverse-decay learning rate with exponential warm-up (see :func:`inverse_lr_factor`)."""
+
+    def __init__(self, optimizer: torch.optim.Optimizer, inv_gamma: float = 20000.0, power: float = 1.0,
+                 warmup: float = 0.99, last_epoch: int = -1) -> None:
+        if inv_gamma <= 0 or not 0.0 <= warmup < 1.0:
+            raise ValueError(f"prior/train_diffusion.py: InverseLR needs inv_gamma > 0 and warmup in [0, 1), "
+                             f"got {inv_gamma}, {warmup}")
+        self.inv_gamma, self.power, self.warmup = float(inv_gamma), float(power), float(warmup)
+        super().__init__(optimizer, last_epoch)
+
+    def get_lr(self) -> list[float]:
+        f = inverse_lr_factor(self.last_epoch, self.inv_gamma, self.power, self.warmup)
+        return [base * f for base in self.base_lrs]
+
+
+def resolve_profile(profile: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The diffusion config of ``profile`` updated with ``overrides`` (a deep copy)."""
+    if profile not in DIFFUSION_PROFILES:
+        raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of {sorted(DIFFUSION_PROFILES)}")
+    cfg = copy.deepcopy(DIFFUSION_PROFILES[profile])
+    for k, v in (overrides or {}).items():
+        if k not in cfg:
+            raise ValueError(f"config key 'diffusion.{k}': unknown; known keys {sorted(cfg)}")
+        cfg[k] = {**cfg[k], **v} if isinstance(cfg[k], dict) else v
+    cfg["profile"] = profile
+    return cfg
+
+
+def split_textures(ds: TextureDataset) -> tuple[np.ndarray, np.ndarray]:
+    """(train, held-out) texture indices; held-out = every texture of the last 10% of hairstyles.
+
+    With a single hairstyle the held-out set is its textures too (reported as such).
+    """
+    hs = np.unique(ds.hairstyle_id)
+    n_out = int(round(HELD_OUT_FRACTION * len(hs)))
+    n_out = min(max(n_out, 1), len(hs) - 1) if len(hs) > 1 else 0
+    out_ids = hs[len(hs) - n_out:]
+    held = np.isin(ds.hairstyle_id, out_ids)
+    train = np.flatnonzero(~held)
+    return train, (np.flatnonzero(held) if n_out else train)
+
+
+def build_model(cfg: dict[str, Any], sigma_data: float, in_channels: int) -> EDMPrecond:
+    """EDMPrecond(UNet) of the config's sizes for (C, 32, 32) inputs."""
+    ucfg = UNetConfig(in_channels=in_channels, resolution=32, **cfg["unet"])
+    return EDMPrecond(UNet(ucfg), sigma_data)
+
+
+def load_diffusion(path: str | Path, device: str | torch.device = "cpu") -> EDMPrecond:
+    """The EMA denoiser saved by :func:`train_diffusion_prior` (eval mode)."""
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location=device, weights_only=False)
+    except Exception as exc:  # noqa: BLE001 - re-raised naming the file
+        raise ValueError(f"{path}: cannot load diffusion prior ({type(exc).__name__}: {exc})") from exc
+    for k in ("model", "config", "sigma_data", "in_channels"):
+        if k not in state:
+            raise ValueError(f"{path}: diffusion prior lacks key {k!r}")
+    model = build_model(state["config"], float(state["sigma_data"]), int(state["in_channels"]))
+    model.load_state_dict(state["model"])
+    return model.to(device).eval()
+
+
+def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None, out_dir: str | Path, *,
+                          profile: str = "preview", device: str = "auto", seed: int = 0, resume: bool = True,
+                          overrides: dict[str, Any] | None = None, max_steps: int | None = None,
+                          evaluate: bool = True, num_threads: int | None = 2) -> Path:
+    """Train D on the latent textures; returns the path of ``out_dir/diffusion.pt``.
+
+    Args:
+        textures_npz: output of :func:`hairlib.prior.textures.build_texture_dataset`.
+        vae_path: the strand VAE (for decoding samples in the evaluation); may be None
+            when ``evaluate`` is False.
+        resume: continue from the newest checkpoint in ``out_dir/checkpoints/diffusion``.
+        max_steps: stop after this many steps (checkpoint written) without finishing,
+            to simulate an interrupted run; None runs the profile's ``steps``.
+        num_threads: ``torch.set_num_threads`` (None leaves it). On a CPU shared with other
+            jobs 1 thread can be far faster than 2 (spin-waiting threads).
+    """
+    if num_threads is not None:
+        torch.set_num_threads(int(num_threads))
+    cfg = resolve_profile(profile, overrides)
+    dev = resolve_device(device)
+    out = Path(out_dir)
+    ds = TextureDataset(textures_npz)
+    if ds.resolution != 256:
+        raise ValueError(f"{textures_npz}: texture resolution {ds.resolution}, the prior needs 256 (Z_LR 32 x 32)")
+    train_ids, held_ids = split_textures(ds)
+    vals = ds.on_scalp_latents(train_ids)
+    pick = np.random.default_rng(seed).choice(len(vals), min(len(vals), 200_000), replace=False)
+    sigma_data = estimate_sigma_data(vals[pick])
+    torch.manual_seed(seed)
+    model = build_model(cfg, sigma_data, ds.latents.shape[1]).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg["lr"], betas=tuple(cfg["betas"]), eps=cfg["eps"],
+                            weight_decay=cfg["weight_decay"])
+    sched = InverseLR(opt, cfg["inv_gamma"], cfg["power"], cfg["warmup"])
+    ema = EMA(model, cfg["ema_decay"])
+    gen = torch.Generator().manual_seed(seed)
+    ckpt = CheckpointManager(out / "checkpoints" / "diffusion", cfg["checkpoint_every"], keep=3)
+    guard = LossGuard(checkpoints=ckpt)
+    info = ckpt.resume(model=model, optimizer=opt, scheduler=sched, ema=ema, generators={"batch": gen},
+                       map_location=dev) if resume else None
+    step = 0
+    if info is not None:
+        step = info["step"]
+        guard.load_state_dict(info["extra"].get("guard", {}))
+        log.info("resumed diffusion training from %s (step %d)", info["path"], step)
+    curves = CurveLogger(out / "curves" / "diffusion.csv", out / "curves" / "diffusion.png",
+                         resume_step=step if info is not None else None)
+    loss_fn = EDMLoss(sigma_data)
+    total = int(cfg["steps"]) if max_steps is None else min(int(cfg["steps"]), int(max_steps))
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    model.train()
+    while step < total:
+        tex = train_ids[torch.randint(len(train_ids), (cfg["batch_size"],), generator=gen).numpy()]
+        offs = torch.randint(0, 8, (cfg["batch_size"], 2), generator=gen).numpy()
+        y, m = ds.batch(tex, offs)
+        loss = loss_fn(model, y.to(dev), m.to(dev), generator=gen)
+        guard.check(step + 1, {"total": loss})
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        ema.update()
+        step += 1
+        if step % cfg["log_every"] == 0 or step == total:
+            curves.log(step, {"total": loss}, opt.param_groups[0]["lr"])
+        if ckpt.due(step) or step == total:
+            ckpt.save(step, model=model, optimizer=opt, scheduler=sched, ema=ema, config=cfg,
+                      generators={"batch": gen}, extra={"guard": guard.state_dict()})
+    curves.plot()
+    timing = {"train_wall_s": time.perf_counter() - wall0, "train_cpu_s": time.process_time() - cpu0}
+    if step < int(cfg["steps"]):
+        return out / "diffusion.pt"  # interrupted on purpose (max_steps); resume to finish
+    final = copy.deepcopy(model)
+    ema.copy_to(final)
+    final.eval()
+    path = out / "diffusion.pt"
+    atomic_torch_save({"model": final.state_dict(), "config": cfg, "sigma_data": sigma_data,
+                       "in_channels": int(ds.latents.shape[1]), "step": step, "seed": seed,
+                       "textures": str(textures_npz), "vae": str(vae_path) if vae_path else None}, path)
+    if evaluate:
+        if vae_path is None:
+            raise ValueError("prior/train_diffusion.py: evaluate=True needs vae_path")
+        from hairlib.head.template import template_head
+        from hairlib.prior.vae import load_strand_vae
+
+        vae = load_strand_vae(vae_path, dev)
+        evaluate_diffusion(final, ds, held_ids, train_ids, vae, template_head(), out, cfg, seed=seed,
+                           timing=timing)
+    return path
+
+
+# ------------------------------------------------------------------ evaluation
+#: sigma buckets of the held-out L_diff (each evaluated at its geometric mean).
+SIGMA_BUCKETS = ((0.002, 0.02), (0.02, 0.1), (0.1, 0.3), (0.3, 1.0), (1.0, 3.0), (3.0, 10.0), (10.0, 80.0))
+
+
+def _masked_mse(a: torch.Tensor, b: torch.Tensor, m: torch.Tensor) -> float:
+    mm = m[:, None].float()
+    return float(((a - b) ** 2 * mm).sum() / (mm.sum() * a.shape[1]).clamp_min(1))
+
+
+@torch.no_grad()
+def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarray, train_ids: np.ndarray, vae,
+                       head, out_dir: str | Path, cfg: dict[str, Any], *, seed: int = 0,
+                       timing: dict[str, float] | None = None) -> dict[str, Any]:
+    """Write ``reports/diffusion_eval.{csv,md}`` and ``samples/``; returns the figures.
+
+    Figures: held-out L_diff per sigma bucket (and of the F = 0 baseline D = c_skip x, the
+    Wiener filter of Gaussian data, for comparison); denoising gain at sigma = 0.5 (MSE of
+    the noisy input / MSE of D's output, on-scalp; target >= 2); realism of sampled
+    hairstyles against decoded training textures (1D Wasserstein distances and means of
+    strand length, curvature and root-to-tip direction; share of points inside the bust).
+    """
+    from scipy.stats import wasserstein_distance
+
+    from hairlib.prior.edm import edm_coefficients
+    from hairlib.prior.sampler import sample_hairstyles, strand_stats
+    from hairlib.prior.textures import subsample_texture, texture_to_strands
+    from hairlib.synth.collision import BustCollider
+
+    out = Path(out_dir)
+    dev = next(model.parameters()).device
+    gen = torch.Generator().manual_seed(seed + 12345)
+    n_eval = int(cfg["eval_textures"])
+    tex = held_ids[torch.randint(len(held_ids), (n_eval,), generator=gen).numpy()]
+    offs = torch.randint(0, 8, (n_eval, 2), generator=gen).numpy()
+    y, m = (t.to(dev) for t in ds.batch(tex, offs))
+    sd = model.sigma_data
+    loss = EDMLoss(sd)
+    skip_only = lambda x, s: edm_coefficients(s, sd)[0].reshape(-1, 1, 1, 1).to(x) * x  # noqa: E731
+    rows: list[tuple[str, str, float, float | str]] = []
+    for lo, hi in SIGMA_BUCKETS:
+        s = float(np.sqrt(lo * hi))
+        noise = torch.randn(y.shape, generator=gen).to(dev)
+        lm = float(loss.per_sample(model, y, m, torch.tensor(s), noise)[0].mean())
+        lb = float(loss.per_sample(skip_only, y, m, torch.tensor(s), noise)[0].mean())
+        rows.append(("held_out_L_diff", f"sigma [{lo:g}, {hi:g}] at {s:.3g}", lm, lb))
+    x = y + 0.5 * torch.randn(y.shape, generator=gen).to(dev)
+    mse_noisy, mse_d = _masked_mse(x, y, m), _masked_mse(model(x, 0.5), y, m)
+    mse_skip = _masked_mse(skip_only(x, torch.tensor([0.5])), y, m)
+    gain = mse_noisy / max(mse_d, 1e-30)
+    rows += [("denoising_sigma_0.5", "mse_noisy", mse_noisy, ""), ("denoising_sigma_0.5", "mse_denoised", mse_d, mse_skip),
+             ("denoising_sigma_0.5", "gain (target >= 2)", gain, mse_noisy / max(mse_skip, 1e-30))]
+    t0, c0 = time.perf_counter(), time.process_time()
+    samples = sample_hairstyles(out / "samples", int(cfg["num_samples"]), model=model, vae=vae, head=head,
+                                in_channels=ds.latents.shape[1], num_steps=int(cfg["sample_steps"]), seed=seed,
+                                device=dev)
+    t_sample = time.perf_counter() - t0
+    c_sample = time.process_time() - c0
+    ref_ids = train_ids[np.random.default_rng(seed).choice(len(train_ids), min(len(train_ids), len(samples)), replace=False)]
+    mask_lr = subsample_texture(ds.mask, 4, 4)
+    refs = [texture_to_strands(subsample_texture(ds.texture(t), 4, 4), mask_lr, head, None, vae, grid_resolution=256,
+                               offset=(4, 4)) for t in ref_ids]
+    centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
+    st_s = [strand_stats(s, centre) for s in samples]
+    st_r = [strand_stats(s, centre) for s in refs]
+    collider = BustCollider(head.v_template, head.f)
+    for key in ("length", "curvature", "dir_up", "dir_out"):
+        a, b = np.concatenate([s[key] for s in st_s]), np.concatenate([s[key] for s in st_r])
+        rows.append(("realism", f"{key} wasserstein", float(wasserstein_distance(a, b)), ""))
+        rows.append(("realism", f"{key} mean (sample vs train)", float(a.mean()), float(b.mean())))
+    inside_s = float(np.mean([collider.inside(s.points).mean() for s in samples]))
+    inside_r = float(np.mean([collider.inside(s.points).mean() for s in refs]))
+    rows.append(("realism", "share of points inside the bust (sample vs train)", inside_s, inside_r))
+    rows.append(("realism", "strands per sampled hairstyle", float(np.mean([s.num_strands for s in samples])), 1024))
+    t = dict(timing or {})
+    t.update({"sample_wall_s": t_sample, "sample_cpu_s": c_sample})
+    rows += [("timing", k, float(v), "") for k, v in t.items()]
+    rep = out / "reports"
+    rep.mkdir(parents=True, exist_ok=True)
+    with open(rep / "diffusion_eval.csv", "w") as fh:
+        fh.write("section,metric,value,reference\n")
+        for sec, name, val, ref in rows:
+            fh.write(f"{sec},\"{name}\",{val:.6g},{ref if isinstance(ref, str) else f'{ref:.6g}'}\n")
+    same = " (held-out = training: a single hairstyle)" if np.array_equal(held_ids, train_ids) else ""
+    md = [f"# Diffusion prior evaluation ({cfg['profile']} profile)", "",
+          f"sigma_data {sd:.4g}; {len(train_ids)} training / {len(held_ids)} held-out textures{same}; "
+          f"{n_eval} held-out Z_LR; reference column = F = 0 baseline (D = c_skip x) for losses, "
+          "training hairstyles for realism.", "", "| section | metric | value | reference |", "|---|---|---|---|"]
+    md += [f"| {sec} | {name} | {val:.4g} | {ref if isinstance(ref, str) else f'{ref:.4g}'} |" for sec, name, val, ref in rows]
+    md += ["", f"Denoising gain target (>= 2 at sigma = 0.5): {'met' if gain >= 2 else 'NOT met'}.",
+           "Timings on the machine that ran it (a 2-core shared CPU for preview)."]
+    (rep / "diffusion_eval.md").write_text("\n".join(md) + "\n")
+    return {"rows": rows, "gain": gain, "samples": samples}

@@ -1,0 +1,249 @@
+"""Training and evaluation of the strand VAE (supplement, "Hair strand parametric model").
+
+Layout under ``out_dir``: ``strand_vae.pt`` (final weights, model config, resolved training
+config, dataset SHA-256, timings), ``checkpoints/vae/ckpt_step{N}.pt``, ``curves/vae.{csv,png}``,
+``reports/vae_eval.{csv,md}`` (held-out errors per style).
+
+Optimiser: Adam with cosine annealing of the learning rate. The ``paper`` profile is the
+paper's verbatim (1e-4 -> 1e-5); ``test`` and ``preview`` start at 1e-3 (-> 1e-5) so that
+their few thousand CPU steps converge, and clip the gradient norm. Held-out strands are
+those of every ``holdout_every``-th hairstyle (never seen in training).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import torch
+
+from hairlib.device import resolve_device
+from hairlib.prior.augment import AugmentConfig, augment_strands
+from hairlib.prior.dataset import load_strand_dataset
+from hairlib.prior.training import CheckpointManager, CurveLogger, LossGuard, atomic_torch_save, file_sha256
+from hairlib.prior.vae import LAMBDA_C, LAMBDA_D, LAMBDA_KL, StrandVAE, curvatures, unit_tangents
+
+log = logging.getLogger("hairlib.prior")
+
+_AUG_LIGHT = asdict(AugmentConfig(p_flip=0.5, p_rotate=0.5, rotate_max_deg=30.0, p_stretch=0.2, p_curl=0.1, p_cut=0.2))
+
+#: Sizes per profile (the lead moves this into hairlib.profiles).
+VAE_PROFILES: dict[str, dict[str, Any]] = {
+    "test": {
+        "dataset": {"num_hairstyles": 9, "strands_per_hairstyle": 40},
+        "model": {"enc_block": "basic", "enc_layers": [1, 1], "enc_widths": [16, 32], "dec_layers": 3, "dec_width": 32},
+        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 20, "keep": 2,
+        "holdout_every": 3, "augment": _AUG_LIGHT, "aug_prob": 0.5,
+    },
+    "preview": {
+        "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
+        "model": {"enc_block": "basic", "enc_layers": [1, 1, 1, 1], "enc_widths": [16, 32, 64, 128],
+                  "dec_layers": 4, "dec_width": 64},
+        "steps": 2500, "batch": 128, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 250, "keep": 2,
+        "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
+    },
+    # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.
+    "paper": {
+        "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 10000},
+        "model": {"enc_block": "bottleneck", "enc_layers": [3, 4, 6, 3], "enc_widths": [64, 128, 256, 512],
+                  "dec_layers": 8, "dec_width": 256},
+        "steps": 300_000, "batch": 512, "lr": 1e-4, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 5000, "keep": 3,
+        "holdout_every": 20, "augment": asdict(AugmentConfig()), "aug_prob": 1.0,
+    },
+}
+
+
+def vae_profile(profile: str) -> dict[str, Any]:
+    """A deep copy of ``VAE_PROFILES[profile]``; ValueError naming config key ``profile``."""
+    if profile not in VAE_PROFILES:
+        raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of {sorted(VAE_PROFILES)}")
+    return json.loads(json.dumps(VAE_PROFILES[profile]))
+
+
+def split_holdout(hairstyle: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """(train_idx, heldout_idx) strand indices: held-out = hairstyles h with h % every == every - 1."""
+    held = (np.asarray(hairstyle) % int(every)) == int(every) - 1
+    return np.flatnonzero(~held), np.flatnonzero(held)
+
+
+# --------------------------------------------------------------------- eval
+@torch.no_grad()
+def evaluate_strand_vae(model: StrandVAE, held_out: np.ndarray, styles: np.ndarray, out_dir: str | Path | None = None,
+                        batch: int = 2048, name: str = "vae_eval") -> pd.DataFrame:
+    """Reconstruction errors of (N, L, 3) held-out aligned strands (metres) with z = z_mu, per style.
+
+    Columns: style, strands, point_mean_mm (mean ||p^_l - p_l||), point_p95_mm (95th
+    percentile of the per-point errors), orient_deg (mean angle between b^_l and b_l),
+    curv_err (mean |g^_l - g_l|, unit-free); one row per style and an "all" row. With
+    ``out_dir`` also written to ``out_dir/reports/{name}.csv`` and ``.md``.
+    """
+    arr = np.asarray(held_out, dtype=np.float32)
+    styles = np.asarray(styles).astype(str)
+    if arr.ndim != 3 or len(styles) != len(arr):
+        raise ValueError(f"prior/train_vae.py: held_out {arr.shape} and styles {styles.shape} do not match")
+    was_training = model.training
+    model.eval()
+    dev = next(model.parameters()).device
+    pt, ang, cur = [], [], []
+    for a in range(0, len(arr), batch):
+        x = torch.from_numpy(arr[a:a + batch]).to(dev)
+        x = x - x[:, :1]
+        y = model(x, sample=False)[0]
+        pt.append(torch.linalg.norm(y - x, dim=-1).cpu().numpy() * 1000.0)
+        cos = (unit_tangents(y) * unit_tangents(x)).sum(-1).clamp(-1, 1)
+        ang.append(torch.rad2deg(torch.acos(cos)).cpu().numpy())
+        cur.append((curvatures(y) - curvatures(x)).abs().cpu().numpy())
+    model.train(was_training)
+    pt, ang, cur = np.concatenate(pt), np.concatenate(ang), np.concatenate(cur)
+    rows = []
+    for st in [*sorted(set(styles)), "all"]:
+        m = np.ones(len(styles), bool) if st == "all" else styles == st
+        rows.append({"style": st, "strands": int(m.sum()), "point_mean_mm": float(pt[m].mean()),
+                     "point_p95_mm": float(np.percentile(pt[m], 95)), "orient_deg": float(ang[m].mean()),
+                     "curv_err": float(cur[m].mean())})
+    df = pd.DataFrame(rows)
+    if out_dir is not None:
+        rep = Path(out_dir) / "reports"
+        rep.mkdir(parents=True, exist_ok=True)
+        df.to_csv(rep / f"{name}.csv", index=False)
+        (rep / f"{name}.md").write_text(_markdown(df))
+    return df
+
+
+def _markdown(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+# -------------------------------------------------------------------- train
+def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: str, device: str = "auto", seed: int = 0,
+                     resume: bool = True, with_curvature: bool = True,
+                     overrides: dict[str, Any] | None = None) -> Path:
+    """Train the strand VAE on ``dataset_npz`` and write ``out_dir/strand_vae.pt`` (returned).
+
+    Args:
+        profile: "test" | "preview" | "paper" (:data:`VAE_PROFILES`).
+        device: config key ``device`` ("auto", "cpu", "cuda[:N]", "mps").
+        seed: torch / numpy seed of initialisation, batches, augmentation and the VAE noise.
+        resume: continue from the newest checkpoint in ``out_dir/checkpoints/vae``.
+        with_curvature: False sets lambda_c = 0 (the paper's ablation).
+        overrides: top-level profile keys to replace (e.g. ``{"steps": 10}``).
+    """
+    cfg = vae_profile(profile)
+    for k, v in (overrides or {}).items():
+        if k not in cfg:
+            raise ValueError(f"prior/train_vae.py: unknown override key {k!r}; known: {sorted(cfg)}")
+        cfg[k] = v
+    cfg.update({"profile": profile, "seed": int(seed), "lambda_d": LAMBDA_D, "lambda_kl": LAMBDA_KL,
+                "lambda_c": LAMBDA_C if with_curvature else 0.0})
+    dataset_npz, out_dir = Path(dataset_npz), Path(out_dir)
+    dev = resolve_device(device)
+    if dev.type == "cpu":
+        torch.set_num_threads(min(2, torch.get_num_threads()))
+    data = load_strand_dataset(dataset_npz)
+    cfg["dataset_sha256"] = file_sha256(dataset_npz)
+    train_idx, held_idx = split_holdout(data["hairstyle"], cfg["holdout_every"])
+    if len(train_idx) == 0:
+        raise ValueError(f"{dataset_npz}: no training strands after holding out every {cfg['holdout_every']}th hairstyle")
+    train = data["strands"][train_idx].astype(np.float32)
+    aug_cfg = AugmentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["augment"].items()})
+
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    rng = np.random.default_rng(seed)
+    model = StrandVAE({**cfg["model"], "num_points": train.shape[1]}).to(dev)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=int(cfg["steps"]), eta_min=cfg["lr_min"])
+    ckpt = CheckpointManager(out_dir / "checkpoints" / "vae", cfg["ckpt_every"], cfg["keep"])
+    guard = LossGuard(checkpoints=ckpt)
+    start, wall_done, cpu_done = 0, 0.0, 0.0
+    if not resume and ckpt.clear():
+        log.info("strand VAE: resume=False, removed old checkpoints in %s", ckpt.directory)
+    if resume:
+        info = ckpt.resume(model=model, optimizer=opt, scheduler=sched, generators={"batch": rng}, map_location=dev)
+        if info is not None:
+            diff = sorted(k for k in set(cfg) | set(info["config"]) if cfg.get(k) != info["config"].get(k))
+            if diff:
+                raise ValueError(f"{info['path']}: checkpoint config differs from this run in keys {diff}; "
+                                 "use resume=False or another out_dir")
+            start = info["step"]
+            guard.load_state_dict(info["extra"].get("guard", {}))
+            wall_done, cpu_done = info["extra"].get("wall_s", 0.0), info["extra"].get("cpu_s", 0.0)
+            log.info("strand VAE: resumed from %s at step %d", info["path"], start)
+    curves = CurveLogger(out_dir / "curves" / "vae.csv", out_dir / "curves" / "vae.png",
+                         resume_step=start if start > 0 else None)
+    steps, bs = int(cfg["steps"]), int(cfg["batch"])
+    every_log = max(1, steps // 20)
+    model.train()
+    t0, c0, t_last = time.perf_counter(), time.process_time(), time.perf_counter()
+    for step in range(start, steps):
+        batch = train[rng.integers(0, len(train), bs)]
+        use = rng.random(bs) < cfg["aug_prob"]
+        if use.any():
+            batch[use] = augment_strands(batch[use], rng, aug_cfg)
+        x = torch.from_numpy(batch).to(dev)
+        terms = model.loss(x, lambda_d=cfg["lambda_d"], lambda_c=cfg["lambda_c"], lambda_kl=cfg["lambda_kl"])
+        guard.check(step + 1, terms)
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        if cfg["grad_clip"]:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg["grad_clip"])
+        opt.step()
+        lr = opt.param_groups[0]["lr"]
+        sched.step()
+        done = step + 1
+        if done % max(1, min(every_log, 50)) == 0 or done == steps:
+            curves.log(done, {k: v.item() for k, v in terms.items()}, lr)
+        if done % every_log == 0 or done == steps:
+            now = time.perf_counter()
+            log.info("strand VAE %s: step %d/%d (%.0f%%) total %.4g pos %.4g dir %.4g curv %.4g kl %.4g lr %.2e, %.2f it/s",
+                     profile, done, steps, 100 * done / steps, *(terms[k].item() for k in ("total", "pos", "dir", "curv", "kl")),
+                     lr, every_log / max(now - t_last, 1e-9))
+            t_last = now
+        if ckpt.due(done) or done == steps:
+            extra = {"guard": guard.state_dict(), "wall_s": wall_done + time.perf_counter() - t0,
+                     "cpu_s": cpu_done + time.process_time() - c0}
+            ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=cfg, generators={"batch": rng},
+                      extra=extra)
+            curves.plot()
+    wall = wall_done + time.perf_counter() - t0
+    cpu = cpu_done + time.process_time() - c0
+    model.eval()
+    out = atomic_torch_save({"model": model.state_dict(), "model_config": model.config, "config": cfg,
+                             "dataset_sha256": cfg["dataset_sha256"], "steps": steps,
+                             "train_wall_s": wall, "train_cpu_s": cpu}, out_dir / "strand_vae.pt")
+    log.info("strand VAE: %d steps in %.1f s wall, %.1f s CPU -> %s", steps, wall, cpu, out)
+    if len(held_idx):
+        names = data["style_names"][data["style"][held_idx]]
+        df = evaluate_strand_vae(model, data["strands"][held_idx], names, out_dir)
+        log.info("strand VAE held-out errors:\n%s", df.to_string(index=False))
+    return out
+
+
+def run_curvature_ablation(dataset_npz: str | Path, out_dir: str | Path, *, profile: str = "preview",
+                           device: str = "auto", seed: int = 0, resume: bool = True) -> pd.DataFrame:
+    """Train with and without the curvature term (``out_dir/with_curv``, ``out_dir/no_curv``);
+    returns and writes ``out_dir/reports/vae_ablation.{csv,md}`` (held-out errors side by side)."""
+    out_dir = Path(out_dir)
+    tables = []
+    for tag, flag in (("with_curv", True), ("no_curv", False)):
+        train_strand_vae(dataset_npz, out_dir / tag, profile=profile, device=device, seed=seed, resume=resume,
+                         with_curvature=flag)
+        df = pd.read_csv(out_dir / tag / "reports" / "vae_eval.csv")
+        df.insert(0, "lambda_c", LAMBDA_C if flag else 0.0)
+        tables.append(df)
+    both = pd.concat(tables, ignore_index=True)
+    rep = out_dir / "reports"
+    rep.mkdir(parents=True, exist_ok=True)
+    both.to_csv(rep / "vae_ablation.csv", index=False)
+    (rep / "vae_ablation.md").write_text(_markdown(both))
+    return both

@@ -9,7 +9,7 @@ PROFILE_ARGS ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test venv lint bench clean
+.PHONY: run test venv lint bench clean mediapipe-venv
 
 venv: $(STAMP)
 
@@ -22,7 +22,19 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/python -c "import torch, hairlib, mitsuba, pxr, cv2, snakemake; print('environment ok: torch', torch.__version__)"
 	touch $(STAMP)
 
+# mediapipe 0.10.21 (the last release with bundled face-mesh models) pins numpy < 2 and its own
+# OpenCV, so the 'mediapipe' landmark backend runs in a venv of its own, made only when the
+# config uses that backend (or a non-synthetic subject leaves it at 'auto').
+MP_VENV ?= .venv-mediapipe
+$(MP_VENV)/.installed:
+	$(PYTHON) -m venv $(MP_VENV)
+	$(MP_VENV)/bin/python -m pip install --quiet mediapipe==0.10.21
+	touch $@
+
+mediapipe-venv: $(MP_VENV)/.installed
+
 run: $(STAMP)
+	@if $(BIN)/python -c "import sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
 	$(BIN)/snakemake --cores $(CORES) --configfile config.yaml $(PROFILE_ARGS)
 
 test: $(STAMP)

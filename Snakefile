@@ -11,6 +11,7 @@ configfile: "config.yaml"
 include: "workflow/rules/common.smk"
 include: "workflow/rules/scene.smk"
 include: "workflow/rules/preprocess.smk"
+include: "workflow/rules/prior.smk"
 include: "workflow/rules/evaluate.smk"
 
 
@@ -19,5 +20,6 @@ rule all:
         scenes=expand("results/{subject}/scene", subject=SUBJECT_IDS),
         orientation=expand("results/{subject}/orientation", subject=SUBJECT_IDS),
         head=expand("results/{subject}/head", subject=SUBJECT_IDS),
+        prior="results/prior/diffusion.pt",
         tables=TABLE_OUTPUTS,
     default_target: True

@@ -11,6 +11,7 @@ about 1 mm per strand, and 10 % of the strands regrown from new random roots.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import platform
@@ -94,6 +95,7 @@ def main(argv: list[str] | None = None) -> dict:
         "table": table.to_dict(orient="records"),
         "platform": platform.platform(), "python": sys.version.split()[0], "cpu_count": os.cpu_count(),
         "numpy": np.__version__, "scipy": scipy.__version__,
+        "pykdtree": importlib.metadata.version("pykdtree"),
     }
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,6 @@ temp folder (or ``$HAIRLIB_VIDEO_CACHE``) and shared with tests/test_colmap.py.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -68,7 +67,7 @@ def test_mp4_input_and_rotation(video, tmp_path):
     blurred = {r.index for r in sel.records if "blurred" in r.reason}
     assert blurred == set(video.blurred)  # mp4v compression does not hide the motion blur
     assert read_image(sel.paths[0]).shape == (120, 160, 3)
-    assert abs(sel.times_s[1] - sel.indices[1] / video.config.fps) < 1e-6
+    assert abs(sel.times_s[1] - sel.indices[1] / video.config.fps) < 1e-3
     plain = read_video_frames(video.video_path, indices=[3])[0].image
     turned = read_video_frames(video.video_path, indices=[3], rotate=90)[0].image
     assert turned.shape == (320, 240, 3)
@@ -126,6 +125,9 @@ def test_blank_frames_dropped_and_natural_order(tmp_path):
     sel = select_frames(d, tmp_path / "o", num_frames=10)
     assert sel.indices == [0, 1, 2, 4, 5, 6, 8, 9, 10, 11]
     assert "blank" in sel.records[3].reason and "blank" in sel.records[7].reason
+    # unrelated noise frames cannot be registered: the angle spread falls back to time, logged
+    fallback = select_frames(d, tmp_path / "o2", num_frames=10, spread="angle")
+    assert fallback.spread.startswith("time (angle probe failed") and fallback.indices == sel.indices
 
 
 def test_blur_flags_and_pick_nearest():

@@ -117,6 +117,30 @@ def test_matches_brute_force(k0, k_cap):
     np.testing.assert_allclose(nn, np.linalg.norm(qp[:, None] - tp[None], axis=2).min(1), rtol=1e-12)
 
 
+@pytest.mark.parametrize("q_scale,t_scale", [(1.0, 1.0), (2.0, 0.5), (0.7, 1.3)])
+def test_boundary_distances_and_tangent_norms_match_brute_force(q_scale, t_scale):
+    # points on a 2^-11 m lattice far from the origin: many pairs lie exactly at a threshold distance
+    # (up to float64 rounding), where the float32 6D search must still see every candidate; tangents
+    # of any length (the 6D radius uses |t|), some of them zero (never correct)
+    rng = np.random.default_rng(11)
+    step, origin = 2.0**-11, np.array([0.3, -0.2, 0.25])
+    grid = np.stack(np.meshgrid(*[np.arange(6)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    qp = origin + step * grid[rng.permutation(len(grid))[:150]]
+    tp = origin + step * grid[rng.permutation(len(grid))[:180]]
+    qt, tt = rng.normal(size=(150, 3)), rng.normal(size=(180, 3))
+    qt *= q_scale / np.linalg.norm(qt, axis=1, keepdims=True)
+    tt *= t_scale / np.linalg.norm(tt, axis=1, keepdims=True)
+    qt[:7], tt[:9] = 0.0, 0.0
+    thresholds = tuple((1e3 * step * r, a) for r in (1.0, 2.0, np.sqrt(5.0), 3.0, 4.0) for a in (10.0, 30.0, 60.0))
+    for k0, k_cap in ((4, 64), (1, 2), (2, 1024)):
+        ok, nn = correct_points(qp, qt, tp, tt, thresholds, k0=k0, k_cap=k_cap)
+        ref = brute_force(qp, qt, tp, tt, thresholds)
+        assert 0 < ref.mean() < 1
+        np.testing.assert_array_equal(ok, ref, err_msg=str((k0, k_cap)))
+        assert not ok[:7].any()
+        np.testing.assert_allclose(nn, np.linalg.norm(qp[:, None] - tp[None], axis=2).min(1), rtol=1e-12)
+
+
 def test_strand_metrics_match_brute_force():
     # dense random short strands: many crossings, so the recall pass mixes known and searched points
     rng = np.random.default_rng(7)

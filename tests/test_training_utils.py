@@ -127,3 +127,37 @@ def test_curve_logger_csv_png_and_resume(tmp_path):
     assert list(data["step"]) == [1, 2, 3, 4] and data["total"][-1] == 9.0
     fresh = CurveLogger(tmp_path / "c" / "vae.csv", tmp_path / "c" / "vae.png")
     assert fresh.read() == {}
+
+
+def test_train_strand_vae_killed_and_resumed_matches(tmp_path, monkeypatch):
+    """A VAE run killed after its step-3 checkpoint and resumed ends with the same weights."""
+    from hairlib.prior import train_vae
+    from hairlib.prior.dataset import build_strand_dataset
+    from hairlib.prior.vae import load_strand_vae
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        ds = build_strand_dataset(tmp_path / "ds.npz", num_hairstyles=3, strands_per_hairstyle=8, seed=0)
+        kw = dict(profile="test", device="cpu", seed=3, overrides={"steps": 6, "ckpt_every": 3, "batch": 16})
+        ref = load_strand_vae(train_vae.train_strand_vae(ds, tmp_path / "a", **kw))
+
+        real_check = LossGuard.check
+
+        def killing_check(self, step, losses):
+            if step == 5:
+                raise KeyboardInterrupt("simulated kill")
+            return real_check(self, step, losses)
+
+        monkeypatch.setattr(LossGuard, "check", killing_check)
+        with pytest.raises(KeyboardInterrupt):
+            train_vae.train_strand_vae(ds, tmp_path / "b", **kw)
+        monkeypatch.setattr(LossGuard, "check", real_check)
+        assert not (tmp_path / "b" / "strand_vae.pt").exists()
+        got = load_strand_vae(train_vae.train_strand_vae(ds, tmp_path / "b", **kw))
+    finally:
+        torch.set_num_threads(old)
+    for (k, p), q in zip(ref.state_dict().items(), got.state_dict().values()):
+        assert torch.allclose(p, q, atol=1e-6, rtol=0), k
+    rows = CurveLogger(tmp_path / "b" / "curves" / "vae.csv", tmp_path / "b" / "x.png", resume_step=10**9).read()
+    assert list(rows["step"]) == sorted(set(rows["step"]))  # no duplicated rows after the resume

@@ -159,6 +159,20 @@ properties:
         description: Add the bust-mask silhouette term to the landmark fit (slower; fits neck and shoulders too).
         type: boolean
         default: false
+  prior:
+    description: Training data of the shared hair prior (issue #5).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      usc_dir:
+        description: Folder of USC-HairSalon .data files to train on instead of procedural hairstyles.
+        type: string
+      usc_scale:
+        description: Factor turning USC-HairSalon coordinates into metres in the template head's frame.
+        type: number
+        exclusiveMinimum: 0
+        default: 1.0
   mediapipe_venv:
     description: >
       Separate virtual environment with mediapipe 0.10.21 for the 'mediapipe' landmark backend

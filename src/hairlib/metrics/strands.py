@@ -16,15 +16,18 @@ protocol"), taken from Nam et al. 2019 as used by Neural Strands:
 * precision P = share of correct predicted points, recall R = the same test from the
   ground truth to the prediction, F = 2PR / (P + R) (0 when P = R = 0); all in percent.
 
-The test is exact. A KD-tree on the target points answers the k nearest neighbours within
-``max d``; a query point is decided for a threshold as soon as one of its k neighbours passes
-both conditions (positive) or the k-th neighbour lies beyond ``d`` (negative: every candidate
-was seen). Undecided points are queried again with k doubled up to ``k_cap``, and the last few
-by ``query_ball_point``. The same pass gives the nearest-neighbour distances of the Chamfer
-distance. The test is symmetric in (p, q), so every passing pair met in the precision pass also
-proves its ground-truth point for recall; the recall pass searches only the rest (and asks the
-proven ones for their nearest neighbour only). Both sides are put in KD-tree leaf order first
-for memory locality. All positions are in metres (world frame of the two inputs, which must agree);
+The test is exact. Candidates come from a KD-tree (pykdtree) over the tangent-augmented target
+points ``(q, +-lambda t_q)`` (6D, float32, both signs as tangents are undirected), whose nearest
+neighbours tend to satisfy both conditions at once; each candidate is then tested in float64 on the
+original points and tangents. A query point is decided for a threshold as soon as one candidate
+passes (positive) or the k-th 6D neighbour lies beyond the 6D radius that holds every passing pair,
+``sqrt(d^2 + lambda^2 (2 - 2 cos a))`` plus a float32 error margin (negative: every candidate was
+seen). Undecided points are queried again with k doubled up to ``k_cap``, and the last few by
+``query_ball_point`` in 3D. A 3D float64 KD-tree gives the nearest-neighbour distances of the
+Chamfer distance. The test is symmetric in (p, q), so every passing pair met in the precision pass
+also proves its ground-truth point for recall; the recall pass searches only the rest (and asks the
+proven ones for their nearest neighbour only). Both sides are put in Z order first for memory
+locality. All positions are in metres (world frame of the two inputs, which must agree);
 thresholds and reported distances are in mm.
 """
 
@@ -48,7 +51,6 @@ TIDY_COLUMNS: tuple[str, ...] = (
     "chamfer_pred_to_gt_mm", "chamfer_gt_to_pred_mm", "chamfer_mm",
 )
 METRIC_COLUMNS: tuple[str, ...] = ("d_mm", "a_deg", "precision", "recall", "fscore")
-_MODE = ['3d', 4]
 _CHUNK = 1 << 18  # query points per KD-tree call: bounds memory to ~100 MB at k = 8
 
 
@@ -203,22 +205,11 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
 
     for s in range(0, n, _CHUNK):
         e = min(s + _CHUNK, n)
-        full = s + np.flatnonzero(correct[s:e].all(axis=1))
-        if full.size:  # a passing target lies within max d, so the bounded query finds the nearest
-            nn[full] = tg.tree3.query(qp[full], k=1, distance_upper_bound=bound)[0]
-        todo = s + np.flatnonzero(~correct[s:e].all(axis=1))  # global indices still undecided somewhere
-        k = min(k0 if _MODE[0] == "3d" else 1, m)  # first pass: the k0 nearest in 3D, which also give the nearest-neighbour distance
-        dist, idx = tg.tree3.query(qp[todo], k=k, distance_upper_bound=bound)
-        dist, idx = dist.reshape(len(todo), k), idx.reshape(len(todo), k).astype(np.int64)
-        nn[todo] = dist[:, 0]
-        pos = _test(tg, idx, qp[todo], qt[todo], d_m, cos_a, correct[todo], hits)
-        correct[todo] = pos
-        # decided: positive, the k-th 3D neighbour beyond d (every candidate was seen), or a zero
-        # query tangent (it passes no angle test)
-        decided = pos | (dist[:, -1:] > d_m) | (qt2[todo, None] == 0) if k < m else np.ones_like(pos)
-        todo = todo[~decided.all(axis=1)]
-        k = min(2 * k if _MODE[0] == "3d" else _MODE[1], 2 * m)
-        while todo.size:  # then the 6D passes, k doubled each time
+        nn[s:e] = tg.tree3.query(qp[s:e], k=1, distance_upper_bound=bound)[0]  # exact, float64
+        # still undecided somewhere; a zero query tangent passes no angle test: nothing to search
+        todo = s + np.flatnonzero(~correct[s:e].all(axis=1) & (qt2[s:e] > 0))
+        k = min(k0, 2 * m)
+        while todo.size:
             if k > k_cap:
                 correct[todo] |= _ball(tg, qp[todo], qt[todo], d_m, cos_a, bound, hits)
                 break
@@ -228,7 +219,7 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
             radius = np.sqrt(np.maximum(r2, 0.0)) * (1.0 + 1e-5) + slack
             d6, i6 = tg.tree6.query(q6, k=k, distance_upper_bound=float(radius.max()) * (1.0 + 1e-6))
             d6, i6 = d6.reshape(len(todo), k), i6.reshape(len(todo), k).astype(np.int64)
-            idx = np.where(i6 < 2 * m, i6 % m, m)
+            idx = np.where(i6 < 2 * m, i6 % m, m)  # 6D index -> target point (m: no neighbour)
             pos = _test(tg, idx, qp[todo], qt[todo], d_m, cos_a, correct[todo], hits)
             correct[todo] = pos
             # decided: positive, or the k-th 6D neighbour lies beyond R (every candidate was seen)

@@ -137,7 +137,9 @@ def iter_video_frames(path: str | Path, *, max_height: int | None = None, rotate
             the rotation tag (see the module docstring); None: none.
         indices: decode (and yield) only these frame indices; others are skipped cheaply.
     Yields:
-        VideoFrame(index, time_s, (H, W, 3) uint8 RGB).
+        VideoFrame(index, time_s, (H, W, 3) uint8 RGB); time_s is the stream's time stamp of the
+        frame (phones record at a variable frame rate), index / fps when the backend has none,
+        index / FOLDER_FPS for a folder.
     Raises:
         ValueError naming the file: missing, empty or unreadable video, a folder without
         frames, an unreadable frame file.
@@ -179,7 +181,9 @@ def iter_video_frames(path: str | Path, *, max_height: int | None = None, rotate
             img = np.ascontiguousarray(bgr[:, :, ::-1])
             if rot is not None:
                 img = cv2.rotate(img, rot)
-            yield VideoFrame(i, i / fps, _resize(img, max_height))
+            ms = float(cap.get(cv2.CAP_PROP_POS_MSEC))  # the frame's own time stamp (variable frame rate)
+            t = ms / 1000.0 if np.isfinite(ms) and (ms > 0 or i == 0) else i / fps
+            yield VideoFrame(i, t, _resize(img, max_height))
             i += 1
         if i == 0:
             raise ValueError(f"{p}: the video holds no decodable frame (empty or corrupt stream)")

@@ -27,6 +27,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from hairlib.preprocess.masks import overlay
 from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, augment, composite_background,
                                          generate_seg_dataset, labels_from_coverage, load_seg_arrays,
                                          random_background)
@@ -35,12 +36,12 @@ log = logging.getLogger("hairlib.masks")
 
 MEAN, STD = 0.5, 0.25
 SEGNET_PROFILES: dict[str, dict] = {
-    "test": {"data": dict(num_subjects=3, views_per_subject=3, size=64, num_strands=400, num_points=16, spp=4, mask_spp=4),
-             "held_out_subjects": 1, "input_size": 64, "channels": (8, 16, 24, 32), "steps": 60, "batch": 6,
+    "test": {"data": dict(num_subjects=2, views_per_subject=4, size=64, num_strands=300, num_points=16, spp=4, mask_spp=2),
+             "held_out_subjects": 1, "input_size": 64, "channels": (8, 16, 24, 32), "steps": 80, "batch": 6,
              "lr": 4e-3, "ckpt_every": 30},
     "preview": {"data": dict(num_subjects=30, views_per_subject=6, size=128, num_strands=2000, num_points=32, spp=8,
                              mask_spp=4),
-                "held_out_subjects": 4, "input_size": 96, "channels": (16, 32, 48, 64), "steps": 700, "batch": 8,
+                "held_out_subjects": 4, "input_size": 96, "channels": (16, 32, 48, 64), "steps": 1400, "batch": 8,
                 "lr": 3e-3, "ckpt_every": 100},
     "paper": {"data": dict(num_subjects=240, views_per_subject=8, size=192, num_strands=3000, num_points=48, spp=16,
                            mask_spp=8),
@@ -180,15 +181,6 @@ def _write_eval(rep: Path, rows: list[dict], info: dict) -> dict:
     lines += ["", f"Target: hair IoU >= 0.9 -> {'met' if mean['iou_hair'] >= 0.9 else 'NOT met'}."]
     (rep / "segnet_eval.md").write_text("\n".join(lines) + "\n")
     return mean
-
-
-def overlay(image: np.ndarray, hair: np.ndarray, bust: np.ndarray) -> np.ndarray:
-    """RGB preview: hair tinted red, bust tinted green (masks (H, W) in [0, 1])."""
-    x = image.astype(np.float32)
-    for m, col in ((hair, (255, 40, 40)), (bust, (40, 220, 40))):
-        a = 0.5 * np.clip(m, 0, 1)[..., None]
-        x = x * (1 - a) + a * np.asarray(col, np.float32)
-    return np.clip(x, 0, 255).astype(np.uint8)
 
 
 def astronaut_check(model: SegNet, input_size: int, out_png: Path, device="cpu") -> dict:

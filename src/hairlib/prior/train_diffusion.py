@@ -167,6 +167,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
     loss_fn = EDMLoss(sigma_data)
     total = int(cfg["steps"]) if max_steps is None else min(int(cfg["steps"]), int(max_steps))
     cpu0, wall0 = time.process_time(), time.perf_counter()
+    first_step = step
     model.train()
     while step < total:
         tex = train_ids[torch.randint(len(train_ids), (cfg["batch_size"],), generator=gen).numpy()]
@@ -182,6 +183,9 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
         step += 1
         if step % cfg["log_every"] == 0 or step == total:
             curves.log(step, {"total": loss}, opt.param_groups[0]["lr"])
+            rate = (step - first_step) / max(time.perf_counter() - wall0, 1e-9)
+            log.info("diffusion step %d/%d: L_diff %.4f, lr %.2e, %.2f it/s", step, total, float(loss),
+                     opt.param_groups[0]["lr"], rate)
         if ckpt.due(step) or step == total:
             ckpt.save(step, model=model, optimizer=opt, scheduler=sched, ema=ema, config=cfg,
                       generators={"batch": gen}, extra={"guard": guard.state_dict()})

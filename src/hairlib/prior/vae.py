@@ -30,6 +30,7 @@ from torch import nn
 
 LATENT_DIM = 64
 LAMBDA_D, LAMBDA_C, LAMBDA_KL = 0.05, 1.0, 1e-4
+LOGSIGMA_INIT = -5.0  # initial bias of the encoder's log-sigma output
 
 DEFAULT_MODEL: dict[str, Any] = {
     "num_points": 100, "latent_dim": LATENT_DIM, "point_scale": 10.0,
@@ -91,6 +92,9 @@ class StrandEncoder(nn.Module):
         self.head = nn.Linear(cin, 2 * latent_dim)
         nn.init.zeros_(self.head.bias)
         self.head.weight.data.mul_(0.1)
+        # start with small posterior noise (sigma = e^-5): with sigma ~ 1 the decoder sees
+        # mostly noise early on and the weak KL weight (1e-4) never forces it back up
+        self.head.bias.data[latent_dim:] = LOGSIGMA_INIT
 
     def forward(self, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.stages(self.stem(feats)).mean(dim=2)

@@ -5,12 +5,18 @@ grey background: structure from motion finds almost no features there (~300 keyp
 reconstruction). For the video path (issue #4) this module builds its own Mitsuba scene, reusing
 the renderer's helpers (sensor mapping, curve file, hair BSDF, lights, sRGB encoding):
 
-* the bust carries a noise texture ("clothing / skin blotches"): UVs are a cylindrical
-  projection about the world +y axis through the head centre, u = azimuth / 2 pi, v = height;
-* a textured backdrop surrounds the subject: an inward-facing open cylinder of radius
-  ``backdrop_radius`` (metres) about +y with a multi-scale noise bitmap, plus a textured floor
-  disc, both diffuse (view-independent shading, so SIFT matches are stable across the orbit);
-* the hair is Mitsuba's ``hair`` BSDF as in the multi-view renders.
+* the bust carries a "dead leaves" texture (sharp-edged discs at all scales, see
+  :func:`noise_texture`): UVs are a cylindrical projection about the world +y axis through the
+  head centre, u = azimuth / 2 pi, v = height;
+* a textured backdrop surrounds the subject: an inward-facing open cylinder about +y of mean
+  radius ``backdrop_radius`` (metres), folded (radius x (1 + 0.12 sin 7 phi)) so that no view
+  sees a single plane, with ONE tile of texture round it (a repeated texture made false matches
+  120 deg apart and a broken model, measured), plus a textured floor disc;
+* bust, backdrop and floor are textured *area emitters* (black BSDF): their colour is
+  view-independent and noise-free at 2 spp, so SIFT matches are stable across the orbit and a
+  frame costs ~0.3 s (320x240, one free core); the hair is Mitsuba's ``hair`` BSDF lit by the
+  renderer's key and fill point lights (moved inside the backdrop) and by the emitters.
+  This is a test video for structure from motion, not a photoreal render.
 
 The camera orbits the head centre at head height (elevation ``elevation_deg``) at distance
 ``orbit_radius`` over ``arc_deg`` degrees of azimuth (world frame of the synthetic subjects: +y up,
@@ -42,7 +48,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hairlib.io.images import read_image, read_mask, write_image, write_mask
+from hairlib.io.images import write_image, write_mask
 from hairlib.io.scene_types import Camera
 from hairlib.synth.cameras import intrinsics, look_at
 from hairlib.synth.render import (
@@ -258,7 +264,8 @@ def _write_texture(path: Path, tex: np.ndarray) -> None:
 def render_orbit_video(cfg: OrbitVideoConfig, out_dir: str | Path, *, mp4: bool = True) -> OrbitVideo:
     """Render the orbit video of ``cfg`` into ``out_dir`` (layout in the module docstring).
 
-    Cost: ~0.3-0.6 s per 320x240 frame at spp 8 on one CPU core (shaded + label pass).
+    Cost: ~0.3 s per 320x240 frame at spp 2 (shaded + label pass) on a free 2-core CPU; 36
+    frames took 21 s of CPU (wall 56-125 s on the shared machine).
     """
     from hairlib.head.template import template_head
     from hairlib.io.strandset import StrandSet
@@ -295,10 +302,6 @@ def render_orbit_video(cfg: OrbitVideoConfig, out_dir: str | Path, *, mp4: bool 
         floor = _disc_mesh(mi, "floor", cfg.backdrop_radius * (1 + WALL_WAVE), verts[:, 1].min() - 0.3)
         strand_r = default_strand_radius(strands, cams)
         n_curves = write_curve_file(tmp / "hair.txt", strands, strand_r) if strands.num_strands else 0
-
-        def tex(name: str) -> dict:
-            return {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": str(tmp / name),
-                                                       "filter_type": "bilinear"}}
 
         def emit(name: str) -> dict:  # textured area light: view-independent, needs no lighting
             return {"type": "area", "radiance": {"type": "bitmap", "filename": str(tmp / name),
@@ -407,13 +410,3 @@ def write_mp4(path: str | Path, frames: list[np.ndarray], fps: float) -> Path | 
         writer.write(np.ascontiguousarray(f[:, :, ::-1]))
     writer.release()
     return path
-
-
-def read_person_masks(video: OrbitVideo, indices: list[int]) -> list[np.ndarray]:
-    """(H, W) float32 person silhouettes of the given frames."""
-    return [read_mask(video.masks_dir / f"{i:05d}.png") for i in indices]
-
-
-def read_frame(video: OrbitVideo, index: int) -> np.ndarray:
-    """(H, W, 3) uint8 RGB frame ``index``."""
-    return read_image(video.frames_dir / f"{index:05d}.png")

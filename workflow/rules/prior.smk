@@ -1,0 +1,88 @@
+# The hair prior, trained once and shared by every subject (issue #5): strand VAE and the
+# hairstyle diffusion prior, under results/prior/. Trainers checkpoint under
+# results/prior/checkpoints/ and resume from there after an interruption.
+
+
+rule strand_dataset:
+    output:
+        dataset="results/prior/strand_dataset.npz",
+    params:
+        profile=PROFILE,
+        seed=config["seed"],
+        usc_dir=config["prior"].get("usc_dir"),
+        usc_scale=config["prior"]["usc_scale"],
+        code=code_hash("prior", "synth", "head"),
+    log:
+        "logs/strand_dataset/prior.log",
+    benchmark:
+        "benchmarks/strand_dataset/prior.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+    script:
+        "../scripts/strand_dataset.py"
+
+
+rule strand_vae:
+    input:
+        dataset="results/prior/strand_dataset.npz",
+    output:
+        vae="results/prior/strand_vae.pt",
+    params:
+        profile=PROFILE,
+        device=config["device"],
+        seed=config["seed"],
+        code=code_hash("prior"),
+    log:
+        "logs/strand_vae/prior.log",
+    benchmark:
+        "benchmarks/strand_vae/prior.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=6000,
+        gpu=1,
+    script:
+        "../scripts/strand_vae.py"
+
+
+rule hairstyle_textures:
+    input:
+        vae="results/prior/strand_vae.pt",
+    output:
+        textures="results/prior/textures.npz",
+    params:
+        profile=PROFILE,
+        seed=config["seed"],
+        code=code_hash("prior", "synth", "head"),
+    log:
+        "logs/hairstyle_textures/prior.log",
+    benchmark:
+        "benchmarks/hairstyle_textures/prior.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=6000,
+    script:
+        "../scripts/hairstyle_textures.py"
+
+
+rule diffusion_prior:
+    input:
+        textures="results/prior/textures.npz",
+        vae="results/prior/strand_vae.pt",
+    output:
+        diffusion="results/prior/diffusion.pt",
+    params:
+        profile=PROFILE,
+        device=config["device"],
+        seed=config["seed"],
+        code=code_hash("prior"),
+    log:
+        "logs/diffusion_prior/prior.log",
+    benchmark:
+        "benchmarks/diffusion_prior/prior.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=8000,
+        gpu=1,
+    script:
+        "../scripts/diffusion_prior.py"

@@ -1,0 +1,6 @@
+"""Rule hairstyle_textures: latent scalp textures of training hairstyles."""
+from hairlib.pipeline import hairstyle_textures, setup_logging
+
+setup_logging(snakemake.log[0])
+hairstyle_textures(snakemake.input.vae, snakemake.output.textures, profile=snakemake.params.profile,
+                   seed=int(snakemake.params.seed))

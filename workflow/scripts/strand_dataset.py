@@ -1,0 +1,6 @@
+"""Rule strand_dataset: aligned training strands of the strand VAE."""
+from hairlib.pipeline import setup_logging, strand_dataset
+
+setup_logging(snakemake.log[0])
+strand_dataset(snakemake.output.dataset, profile=snakemake.params.profile, seed=int(snakemake.params.seed),
+               usc_dir=snakemake.params.usc_dir, usc_scale=float(snakemake.params.usc_scale))

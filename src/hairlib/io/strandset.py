@@ -158,11 +158,11 @@ def _resample_uniform(arr: np.ndarray, num_points: int) -> np.ndarray:
     flat_t = (target / safe + base).ravel()
     idx = np.searchsorted(flat_s, flat_t, side="right").reshape(n_str, num_points) - 1
     idx = np.clip(idx - (np.arange(n_str) * n)[:, None], 0, n - 2)
-    s0 = np.take_along_axis(s, idx, 1)
-    s1 = np.take_along_axis(s, idx + 1, 1)
+    flat = (idx + n * np.arange(n_str)[:, None]).ravel()  # rows of the (N*n, ...) flattened arrays
+    s_flat, a_flat = s.ravel(), arr.reshape(-1, 3)
+    s0, s1 = s_flat[flat].reshape(idx.shape), s_flat[flat + 1].reshape(idx.shape)
     w = np.where(s1 > s0, (target - s0) / np.where(s1 > s0, s1 - s0, 1.0), 0.0)[..., None]
-    p0 = np.take_along_axis(arr, idx[..., None].repeat(3, 2), 1)
-    p1 = np.take_along_axis(arr, (idx + 1)[..., None].repeat(3, 2), 1)
-    out = p0 + w * (p1 - p0)
+    p0 = a_flat[flat].reshape(n_str, num_points, 3)
+    out = p0 + w * (a_flat[flat + 1].reshape(n_str, num_points, 3) - p0)
     out[:, -1] = np.where(total > 0, arr[:, -1], arr[:, 0])
     return out.astype(np.float32)

@@ -131,7 +131,7 @@ def render_subject_views(cfg: SegDataConfig, index: int, head=None) -> dict[str,
 def generate_seg_dataset(cache_dir: str | Path, cfg: SegDataConfig) -> list[Path]:
     """Render (or reuse) ``cfg.num_subjects`` subject files in ``cache_dir``; returns their paths.
 
-    A cached file is reused only when its stored size and strand count match ``cfg``.
+    A cached file is reused only when its stored size, seed, strand and view counts match ``cfg``.
     """
     from hairlib.head.template import template_head
 
@@ -145,7 +145,8 @@ def generate_seg_dataset(cache_dir: str | Path, cfg: SegDataConfig) -> list[Path
             try:
                 with np.load(p) as z:
                     m = json.loads(str(z["meta"]))
-                    ok = m.get("size") == cfg.size and m.get("seed", 0) == cfg.seed and m.get("num_strands") == cfg.num_strands and len(z["rgb"]) == cfg.views_per_subject
+                    ok = (m.get("size") == cfg.size and m.get("seed", 0) == cfg.seed
+                          and m.get("num_strands") == cfg.num_strands and len(z["rgb"]) == cfg.views_per_subject)
             except Exception:  # noqa: BLE001 - a truncated cache file is re-rendered
                 ok = False
             if ok:

@@ -4,7 +4,7 @@ Three classes per pixel: 0 background, 1 bust (person, not hair), 2 hair. Input:
 image letterboxed (aspect kept, padded with the border colour) to ``input_size`` square,
 scaled to [0, 1] and normalised by ``(x - 0.5) / 0.25``. Architecture: 4 levels of two
 3x3 conv + BatchNorm + ReLU (``channels`` e.g. 16-32-48-64), max-pool down, bilinear up
-with skip concatenation, a 1x1 conv head (CPU-friendly: ~0.1 M parameters at 16-64).
+with skip concatenation, a 1x1 conv head (CPU-friendly: 0.23 M parameters at 16-32-48-64).
 
 Training (:func:`train_segnet`): data from :mod:`hairlib.preprocess.seg_data` cached in
 ``<out>/data``; the last ``held_out_subjects`` subjects are never trained on and give the

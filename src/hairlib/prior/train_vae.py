@@ -45,7 +45,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
         "model": {"enc_block": "basic", "enc_layers": [1, 1, 1, 1], "enc_widths": [16, 32, 64, 128],
                   "dec_layers": 4, "dec_width": 64},
-        "steps": 2000, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 250, "keep": 2,
+        "steps": 3000, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 250, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.

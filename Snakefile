@@ -20,6 +20,7 @@ rule all:
         scenes=expand("results/{subject}/scene", subject=SUBJECT_IDS),
         orientation=expand("results/{subject}/orientation", subject=SUBJECT_IDS),
         head=expand("results/{subject}/head", subject=SUBJECT_IDS),
+        masks=expand("results/{subject}/masks", subject=SUBJECT_IDS),
         prior="results/prior/diffusion.pt",
         tables=TABLE_OUTPUTS,
     default_target: True

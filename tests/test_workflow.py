@@ -49,7 +49,7 @@ def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
     assert off.loc[2.0, "fscore"] < 99.0
     assert off.loc[3.0, "fscore"] > 99.99 and off.loc[4.0, "fscore"] > 99.99
     assert 0.0 < off["chamfer_mm"].iloc[0] <= 2.5 + 1e-3
-    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "baseline", "evaluate_strands", "tables"):
+    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "masks", "strand_dataset", "strand_vae", "hairstyle_textures", "diffusion_prior", "baseline", "evaluate_strands", "tables"):
         assert any((tmp_path / "logs" / rule).iterdir()), rule
         assert any((tmp_path / "benchmarks" / rule).iterdir()), rule
     assert "2/20" in (tmp_path / "results/tables/strands.md").read_text()
@@ -93,5 +93,5 @@ def test_bad_config_stops_before_any_job(tmp_path: Path, patch: dict, key: str) 
 def test_dry_run_lists_the_dag(tmp_path: Path) -> None:
     _write_config(tmp_path, {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}]})
     out = _run(tmp_path, "-n").stdout
-    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "baseline", "evaluate_strands", "tables"):
+    for rule in ("synthetic_subject", "orientation", "landmarks", "head", "masks", "strand_dataset", "strand_vae", "hairstyle_textures", "diffusion_prior", "baseline", "evaluate_strands", "tables"):
         assert rule in out

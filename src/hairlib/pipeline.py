@@ -390,3 +390,43 @@ def diffusion_prior(textures_npz: str | Path, vae_pt: str | Path, out_pt: str | 
     _atomic_file(out_pt).replace(out_pt)
     log.info("diffusion prior: %s (run folder %s)", out_pt, run)
     return out_pt
+
+
+def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dict[str, Any], *,
+          segnet: str | Path | None = None, device: str = "auto") -> Path:
+    """Rule ``masks``: hair / bust / person masks of every view (``hairlib.preprocess.masks``)."""
+    from .device import resolve_device
+    from .preprocess.masks import compute_masks_dir
+
+    opts = dict(options)
+    if backend == "learned":
+        if segnet is None:
+            raise ValueError("masks: backend 'learned' needs the trained network (rule segnet)")
+        opts.update(model_path=str(segnet), device=str(resolve_device(device)))
+    out_dir = Path(out_dir)
+    tmp = _atomic_dir(out_dir)
+    try:
+        info = compute_masks_dir(scene_dir, tmp, backend, **opts)
+        _commit_dir(tmp, out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    log.info("masks (%s) written to %s: %s", backend, out_dir, {k: v for k, v in info.items() if k != "views"})
+    return out_dir
+
+
+def segnet(out_pt: str | Path, *, profile: str, device: str = "auto", seed: int = 0) -> Path:
+    """Rule ``segnet``: train the segmentation network of the 'learned' mask backend on synthetic
+    renders (data cache, checkpoints and reports in ``results/models/runs/segnet-<key>/``)."""
+    import hashlib
+
+    from .preprocess.segnet import train_segnet
+    from .provenance import code_hash
+
+    out_pt = Path(out_pt)
+    key = hashlib.sha256(f"{profile}|{seed}|{code_hash('preprocess', 'synth', 'head')}".encode()).hexdigest()[:12]
+    run = out_pt.parent / "runs" / f"segnet-{key}"
+    path = train_segnet(run, profile=profile, device=device, seed=int(seed))
+    shutil.copy2(path, _atomic_file(out_pt))
+    _atomic_file(out_pt).replace(out_pt)
+    return out_pt

@@ -79,6 +79,29 @@ def landmark_options(sid):
     return {"venv": config["mediapipe_venv"]}
 
 
+def mask_backend(sid):
+    backend = SUBJECTS[sid]["masks"]["backend"]
+    if backend == "auto":
+        return "provided" if SUBJECTS[sid]["kind"] in ("synthetic", "multiview") else "learned"
+    return backend
+
+
+def mask_inputs(wildcards):
+    inputs = {"scene": f"results/{wildcards.subject}/scene"}
+    if mask_backend(wildcards.subject) == "learned":
+        inputs["segnet"] = "results/models/segnet.pt"
+    return inputs
+
+
+def mask_options(sid):
+    backend = mask_backend(sid)
+    if backend == "onnx":
+        if "onnx" not in SUBJECTS[sid]["masks"]:
+            raise ValueError(f"config key 'subjects[{sid}].masks.onnx' is required for backend 'onnx'")
+        return {"onnx": SUBJECTS[sid]["masks"]["onnx"]}
+    return {}
+
+
 def evaluation_settings():
     out = resolve_profile(PROFILE, "evaluation", {k: EVAL.get(k) for k in ("max_strands",)})
     out.update(thresholds=[list(map(float, t)) for t in EVAL["thresholds"]], num_points=EVAL["num_points"])

@@ -59,3 +59,44 @@ rule head:
         mem_mb=4000,
     script:
         "../scripts/head.py"
+
+
+rule masks:
+    input:
+        unpack(mask_inputs),
+    output:
+        masks=directory("results/{subject}/masks"),
+    params:
+        backend=lambda wc: mask_backend(wc.subject),
+        options=lambda wc: mask_options(wc.subject),
+        device=config["device"],
+        code=code_hash("preprocess", "io"),
+    log:
+        "logs/masks/{subject}.log",
+    benchmark:
+        "benchmarks/masks/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+    script:
+        "../scripts/masks.py"
+
+
+rule segnet:
+    output:
+        model="results/models/segnet.pt",
+    params:
+        profile=PROFILE,
+        device=config["device"],
+        seed=config["seed"],
+        code=code_hash("preprocess", "synth", "head"),
+    log:
+        "logs/segnet/model.log",
+    benchmark:
+        "benchmarks/segnet/model.tsv"
+    threads: workflow.cores
+    resources:
+        mem_mb=6000,
+        gpu=1,
+    script:
+        "../scripts/segnet.py"

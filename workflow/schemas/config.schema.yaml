@@ -48,6 +48,25 @@ properties:
         path:
           description: Input folder or file for 'multiview', 'h3ds' and 'video' subjects (absolute, or relative to the working directory).
           type: string
+        masks:
+          description: How hair and bust masks are obtained for this subject.
+          type: object
+          additionalProperties: false
+          default: {}
+          properties:
+            backend:
+              description: >
+                'auto' (provided for synthetic and multiview subjects, learned otherwise),
+                'provided' (the scene's own masks), 'onnx' (your segmentation model, see 'onnx'),
+                'learned' (hairlib's small network trained on synthetic renders).
+              type: string
+              enum: [auto, provided, onnx, learned]
+              default: auto
+            onnx:
+              description: >
+                For 'onnx': keys of hairlib.preprocess.masks.OnnxMaskConfig (model_path, input_size,
+                mean, std, channel_order, layout, hair_class_ids, person_class_ids, output).
+              type: object
         landmarks:
           description: How 2D facial landmarks (68-point iBUG layout) are obtained for this subject.
           type: object

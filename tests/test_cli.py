@@ -73,8 +73,25 @@ def test_errors_are_reported_not_raised(tmp_path: Path, capsys) -> None:
 
 
 def test_help_for_every_subcommand(capsys) -> None:
-    for cmd in ("synth", "metrics", "convert", "info"):
+    for cmd in ("synth", "metrics", "convert", "info", "orient", "masks", "landmarks", "fit-head"):
         with pytest.raises(SystemExit) as e:
             main([cmd, "--help"])
         assert e.value.code == 0
         assert "usage: hairlib " + cmd in capsys.readouterr().out
+
+
+def test_orient_writes_preview_and_npz(tmp_path: Path) -> None:
+    import cv2
+
+    from hairlib.preprocess.orientation import load_orientation
+
+    yy, xx = np.mgrid[0:64, 0:80]
+    img = (127 + 100 * np.sin(2 * np.pi * 0.23 * xx)).astype(np.uint8)  # vertical stripes
+    cv2.imwrite(str(tmp_path / "g.png"), img)
+    assert main(["orient", str(tmp_path / "g.png"), str(tmp_path / "o.png")]) == 0
+    assert cv2.imread(str(tmp_path / "o.png")).shape == (64, 80, 3)
+    assert main(["orient", str(tmp_path / "g.png"), str(tmp_path / "o.npz")]) == 0
+    omap = load_orientation(tmp_path / "o.npz")
+    inner = omap.angle[16:48, 16:64]
+    err = np.minimum(inner, np.pi - inner)  # vertical lines: angle 0 (mod pi) in the shared convention
+    assert np.median(err) < np.deg2rad(3)

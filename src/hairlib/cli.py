@@ -4,6 +4,10 @@
     hairlib metrics PRED GT [--csv OUT]
     hairlib convert IN OUT
     hairlib info PATH
+    hairlib orient IMAGE OUT.png|OUT.npz [--mask M]
+    hairlib masks SCENE OUT [--backend provided|learned]
+    hairlib landmarks SCENE OUT [--backend synthetic|provided|mediapipe]
+    hairlib fit-head SCENE LANDMARKS OUT [--model template|generic_model.pkl]
 """
 
 from __future__ import annotations
@@ -86,6 +90,48 @@ def _cmd_info(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_orient(a: argparse.Namespace) -> int:
+    from .io.images import read_image, read_mask, write_image
+    from .preprocess.orientation import orientation_map, orientation_preview, save_orientation
+
+    image = read_image(a.image)
+    mask = read_mask(a.mask) if a.mask else None
+    omap = orientation_map(image, mask=mask)
+    out = Path(a.out)
+    if out.suffix == ".npz":
+        save_orientation(out, omap)
+    else:
+        write_image(out, orientation_preview(omap, mask))
+    print(f"orientation of {a.image} ({image.shape[1]}x{image.shape[0]}) -> {out}")
+    return 0
+
+
+def _cmd_masks(a: argparse.Namespace) -> int:
+    from .pipeline import masks
+
+    masks(a.scene, a.out, a.backend, {}, segnet=a.model, device=a.device)
+    print(f"masks written to {a.out}")
+    return 0
+
+
+def _cmd_landmarks(a: argparse.Namespace) -> int:
+    from .pipeline import landmarks
+
+    opts = {"synthetic": {"noise_px": a.noise_px}, "provided": {"landmarks_dir": a.path},
+            "mediapipe": {"venv": a.venv}}[a.backend]
+    landmarks(a.scene, a.out, a.backend, {k: v for k, v in opts.items() if v is not None})
+    print(f"landmarks written to {a.out}")
+    return 0
+
+
+def _cmd_fit_head(a: argparse.Namespace) -> int:
+    from .pipeline import head_fit
+
+    head_fit(a.scene, a.landmarks, a.out, {"model": a.model, "silhouette": a.silhouette}, device=a.device)
+    print(f"head fit written to {a.out} (fit.json, head.obj, scalp.obj, preview.png)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hairlib", description="Strand-based hair reconstruction tools (Neural Haircut).")
     ap.add_argument("--version", action="version", version=f"hairlib {__version__}")
@@ -129,6 +175,38 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scale", type=float, default=1.0,
                    help="multiply coordinates (and thickness), e.g. 0.01 for a model in centimetres")
     c.set_defaults(func=_cmd_convert)
+
+    o = sub.add_parser("orient", help="Gabor orientation map of one image (colour-wheel PNG, or .npz)")
+    o.add_argument("image", type=Path)
+    o.add_argument("out", type=Path, help=".png preview, or .npz with angle, variance, confidence")
+    o.add_argument("--mask", type=Path, default=None, help="hair mask: preview black outside it")
+    o.set_defaults(func=_cmd_orient)
+
+    k = sub.add_parser("masks", help="hair / bust / person masks of a scene folder")
+    k.add_argument("scene", type=Path)
+    k.add_argument("out", type=Path)
+    k.add_argument("--backend", choices=["provided", "learned"], default="provided")
+    k.add_argument("--model", type=Path, default=None, help="segnet.pt for the learned backend")
+    k.add_argument("--device", default="auto")
+    k.set_defaults(func=_cmd_masks)
+
+    lm = sub.add_parser("landmarks", help="68-point facial landmarks of a scene folder")
+    lm.add_argument("scene", type=Path)
+    lm.add_argument("out", type=Path)
+    lm.add_argument("--backend", choices=["synthetic", "provided", "mediapipe"], default="synthetic")
+    lm.add_argument("--path", type=Path, default=None, help="folder of NNN.txt / NNN.npy (provided)")
+    lm.add_argument("--noise-px", type=float, default=2.0, help="pixel noise (synthetic)")
+    lm.add_argument("--venv", type=Path, default=None, help="the mediapipe venv (mediapipe)")
+    lm.set_defaults(func=_cmd_landmarks)
+
+    f = sub.add_parser("fit-head", help="fit the FLAME-layout head model to a scene's landmarks")
+    f.add_argument("scene", type=Path)
+    f.add_argument("landmarks", type=Path, help="folder written by 'hairlib landmarks'")
+    f.add_argument("out", type=Path)
+    f.add_argument("--model", default="template", help="'template' or a FLAME generic_model.pkl / .npz")
+    f.add_argument("--silhouette", action="store_true", help="add the bust-mask silhouette term")
+    f.add_argument("--device", default="auto")
+    f.set_defaults(func=_cmd_fit_head)
 
     i = sub.add_parser("info", help="describe a strands file or a scene folder")
     i.add_argument("path", type=Path)

@@ -184,7 +184,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
         if step % cfg["log_every"] == 0 or step == total:
             curves.log(step, {"total": loss}, opt.param_groups[0]["lr"])
             rate = (step - first_step) / max(time.perf_counter() - wall0, 1e-9)
-            log.info("diffusion step %d/%d: L_diff %.4f, lr %.2e, %.2f it/s", step, total, float(loss),
+            log.info("diffusion step %d/%d: L_diff %.4f, lr %.2e, %.2f it/s", step, total, float(loss.detach()),
                      opt.param_groups[0]["lr"], rate)
         if ckpt.due(step) or step == total:
             ckpt.save(step, model=model, optimizer=opt, scheduler=sched, ema=ema, config=cfg,

@@ -140,7 +140,9 @@ def main(argv: list[str] | None = None) -> dict:
         names = sorted(p.name for p in frames.iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
         report["num_frames"] = len(names)
         report["pycolmap_exhaustive"] = run_pycolmap(frames, tmp / "py_exh", "exhaustive", args.threads)
+        _save(args.json, report)  # partial results survive an interrupted run
         report["pycolmap_sequential"] = run_pycolmap(frames, tmp / "py_seq", "sequential", args.threads)
+        _save(args.json, report)
         if not args.no_cli:
             report["colmap_cli_exhaustive"] = run_cli(frames, tmp / "cli", args.threads)
             cli, py = report["colmap_cli_exhaustive"], report["pycolmap_exhaustive"]
@@ -150,10 +152,14 @@ def main(argv: list[str] | None = None) -> dict:
     py = report["pycolmap_exhaustive"]
     report["target_under_10_min"] = bool(py.get("wall_s", np.inf) < 600)
     print(json.dumps(report, indent=2))
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    _save(args.json, report)
     return report
+
+
+def _save(path: Path | None, report: dict) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(report, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -133,7 +133,7 @@ def _extra_mask(d: Path) -> None:
 
 
 def _empty_mask(d: Path) -> None:
-    write_mask(d / "masks" / "bust" / "001.png", np.zeros((H, W)))
+    write_mask(d / "masks" / "hair" / "001.png", np.zeros((H, W)))
 
 
 def _corrupt_image(d: Path) -> None:
@@ -164,7 +164,7 @@ def _bad_units(d: Path) -> None:
         (_mask_size, ["masks/hair/001.png", "images/001.png", "40x30", "64x48"]),
         (_missing_mask, ["masks/bust/002.png", "missing"]),
         (_extra_mask, ["masks/hair/005.png", "extra"]),
-        (_empty_mask, ["masks/bust/001.png", "empty"]),
+        (_empty_mask, ["masks/hair/001.png", "empty"]),
         (_corrupt_image, ["images/000.png", "corrupt"]),
         (_bad_name, ["images/0004.png", "unexpected"]),
         (_bad_json, ["scene.json", "byte offset 21"]),
@@ -250,3 +250,11 @@ def test_person_masks_folder(tmp_path: Path) -> None:
     write_mask(tmp_path / "p" / "masks" / "person" / "002.png", np.ones((H + 2, W)))
     with pytest.raises(ValueError, match=r"masks/person/002\.png.*64x50.*images/002\.png.*64x48"):
         load_scene(tmp_path / "p")
+
+
+def test_empty_bust_mask_is_allowed(scene_dir: Path, caplog) -> None:
+    """Long hair can hide the whole bust in a back view: an empty bust mask is kept, with a warning."""
+    write_mask(scene_dir / "masks" / "bust" / "001.png", np.zeros((H, W)))
+    with caplog.at_level("WARNING"):
+        scene = load_scene(scene_dir)
+    assert scene.num_views == 3 and "bust mask is empty" in caplog.text

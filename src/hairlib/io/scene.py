@@ -19,6 +19,8 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
+import logging
+
 import numpy as np
 
 from hairlib.io.cameras import check_camera, check_scale_mat, read_cameras_npz, view_indices, write_cameras_npz
@@ -34,6 +36,9 @@ GT_STRANDS_FILE = "gt/strands.hair"
 GT_BUST_FILE = "gt/bust.obj"
 META_FILE = "scene.json"
 _VIEW_FILE = re.compile(r"^(\d{3})\.png$")
+
+
+log = logging.getLogger(__name__)
 
 
 def view_name(i: int) -> str:
@@ -212,6 +217,9 @@ def _validate(scene: Scene, sizes: list[tuple[int, int]] | None) -> None:
             if m.shape != (h, w):
                 raise ValueError(f"{p}: {what} is {m.shape[1]}x{m.shape[0]} but image {img} is {w}x{h}")
             if not np.any(m > 0):
+                if what == "bust mask":  # legitimate: long hair can hide the whole bust in a back view
+                    log.warning("%s: bust mask is empty (the bust is hidden in this view)", p)
+                    continue
                 raise ValueError(f"{p}: {what} is empty (all zero)")
 
 
@@ -273,7 +281,7 @@ def write_scene(
             if m.shape != np.asarray(img).shape[:2]:
                 raise ValueError(f"{root / sub / (view_name(i) + '.png')}: mask is {m.shape} but image is "
                                  f"{np.asarray(img).shape[:2]} (H, W)")
-            if not np.any(m > 0):
+            if not np.any(m > 0) and sub != BUST_MASKS_DIR:  # an empty bust mask is legitimate (hidden bust)
                 raise ValueError(f"{root / sub / (view_name(i) + '.png')}: mask is empty (all zero)")
     meta = dict(meta or {})
     meta.pop("person_mask_paths", None)  # re-derived from masks/person on load

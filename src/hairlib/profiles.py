@@ -20,10 +20,12 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     "test": {
         "synthetic": {"num_strands": 1000, "num_views": 8, "width": 96, "height": 96, "spp": 4},
         "evaluation": {"max_strands": 1000},
+        "video": {"num_frames": 16},
     },
     "preview": {
         "synthetic": {"num_strands": 10000, "num_views": 16, "width": 256, "height": 256, "spp": 16},
         "evaluation": {"max_strands": 10000},
+        "video": {"num_frames": 60},
     },
     # The paper renders its synthetic scenes (Cem Yuksel's models, 50k strands after
     # resampling) as 70 views of 2048 x 2048 px (supplement, "Cem Yuksel's Hair Models"),
@@ -31,6 +33,8 @@ PROFILES: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {
         "synthetic": {"num_strands": 50000, "num_views": 70, "width": 2048, "height": 2048, "spp": 64},
         "evaluation": {"max_strands": 50000},
+        # supplement, "Monocular videos": 60 frames equally spaced around the subject
+        "video": {"num_frames": 60},
     },
 }
 

@@ -47,6 +47,7 @@ rule frames:
     output:
         frames=directory("results/{subject}/frames"),
     params:
+        num_frames=resolve_profile(PROFILE, "video", {})["num_frames"],
         code=code_hash("preprocess"),
     log:
         "logs/frames/{subject}.log",

@@ -3,4 +3,4 @@ from hairlib.pipeline import setup_logging
 from hairlib.preprocess import select_frames
 
 setup_logging(snakemake.log[0])
-select_frames(snakemake.input.video, snakemake.output.frames, num_frames=60)
+select_frames(snakemake.input.video, snakemake.output.frames, num_frames=int(snakemake.params.num_frames))

@@ -1,13 +1,11 @@
-"""Hair priors: strand VAE and hairstyle diffusion prior (issue #5)."""
+"""Hair priors (issue #5): strand dataset and TBN alignment (``dataset``, ``alignment``,
+``augment``), strand VAE (``vae``, ``train_vae``), latent scalp textures (``textures``), EDM
+diffusion prior (``unet``, ``edm``, ``sampler``, ``train_diffusion``), shared training utilities
+(``training``). The workflow's entry points are in :mod:`hairlib.pipeline`."""
 
 from __future__ import annotations
 
-from pathlib import Path
+from .train_diffusion import train_diffusion_prior
+from .train_vae import train_strand_vae
 
-
-def train_strand_vae(dataset: Path, out: Path, profile: str, device: str) -> None:
-    raise NotImplementedError("the strand VAE is issue #5 (not built yet)")
-
-
-def train_diffusion_prior(textures: Path, vae: Path, out: Path, profile: str, device: str) -> None:
-    raise NotImplementedError("the hairstyle diffusion prior is issue #5 (not built yet)")
+__all__ = ["train_strand_vae", "train_diffusion_prior"]

@@ -3,12 +3,13 @@ call exactly one of these; the command line (``hairlib.cli``) calls the same fun
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import shutil
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -47,17 +48,22 @@ def setup_logging(log_path: str | Path | None = None, level: int = logging.INFO)
                         handlers=[logging.StreamHandler(sys.stderr)], force=True)
 
 
-def _atomic_dir(out_dir: Path):
-    """A temporary sibling folder that replaces ``out_dir`` only once it is complete."""
+@contextlib.contextmanager
+def atomic_output_dir(out_dir: str | Path) -> Iterator[Path]:
+    """Yield a temporary sibling of ``out_dir`` that replaces ``out_dir`` only when the block
+    completes, so a failed or killed job never leaves a half-written folder (or loses the old one
+    before a new one is complete)."""
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-
-
-def _commit_dir(tmp: Path, out_dir: Path) -> None:
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    tmp.rename(out_dir)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    try:
+        yield tmp
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def synthetic_subject(out_dir: str | Path, settings: dict[str, Any], *, layout: str = "scene") -> Path:
@@ -79,13 +85,8 @@ def synthetic_subject(out_dir: str | Path, settings: dict[str, Any], *, layout: 
         raise ValueError(f"synthetic subject settings: unknown key(s) {unknown}; known: {sorted(fields)}")
     cfg = SyntheticSubjectConfig(**settings)
     out_dir = Path(out_dir)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         generate_subject(tmp, cfg, layout=layout)
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     log.info("synthetic subject written to %s", out_dir)
     return out_dir
 
@@ -105,8 +106,7 @@ def import_scene(source: str | Path, kind: str, out_dir: str | Path) -> Path:
     else:
         raise ValueError(f"import_scene: kind {kind!r} cannot be imported (expected 'multiview' or 'h3ds')")
     log.info("read %s scene %s: %d views", kind, source, scene.num_views)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         images = [read_image(p) for p in scene.image_paths]
         hair = [read_mask(p) for p in scene.hair_mask_paths] if scene.hair_mask_paths else None
         bust = [read_mask(p) for p in scene.bust_mask_paths] if scene.bust_mask_paths else None
@@ -126,10 +126,6 @@ def import_scene(source: str | Path, kind: str, out_dir: str | Path) -> Path:
 
             mesh = read_mesh(h3["head_mesh"])
             write_mesh(gt_dir / "scan.obj", np.asarray(mesh.vertices) / 1000.0, np.asarray(mesh.faces))
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return out_dir
 
 
@@ -222,13 +218,8 @@ def orientation(scene_dir: str | Path, out_dir: str | Path) -> Path:
     from .preprocess.orientation import compute_orientation_dir
 
     out_dir = Path(out_dir)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         compute_orientation_dir(scene_dir, tmp)
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     return out_dir
 
 
@@ -237,13 +228,8 @@ def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options:
     from .preprocess.landmarks import detect_landmarks_dir
 
     out_dir = Path(out_dir)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         lmk = detect_landmarks_dir(scene_dir, tmp, backend, **options)
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     log.info("landmarks (%s): faces in %d of %d views", backend, int(lmk.has_face.sum()), len(lmk.has_face))
     return out_dir
 
@@ -263,14 +249,9 @@ def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Pa
             raise ValueError(f"config key 'head.model': {spec!r} is neither 'template' nor an existing file")
         model = load_head_model(spec, landmarks=model_cfg.get("landmark_embedding"), scalp=model_cfg.get("scalp"))
     out_dir = Path(out_dir)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         fit = fit_head_dir(scene_dir, landmarks_dir, tmp, model=model,
                            device=str(resolve_device(device)), silhouette=bool(model_cfg.get("silhouette", False)))
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     log.info("head fit written to %s (%s)", out_dir, type(fit).__name__)
     return out_dir
 
@@ -404,13 +385,8 @@ def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dic
             raise ValueError("masks: backend 'learned' needs the trained network (rule segnet)")
         opts.update(model_path=str(segnet), device=str(resolve_device(device)))
     out_dir = Path(out_dir)
-    tmp = _atomic_dir(out_dir)
-    try:
+    with atomic_output_dir(out_dir) as tmp:
         info = compute_masks_dir(scene_dir, tmp, backend, **opts)
-        _commit_dir(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
     log.info("masks (%s) written to %s: %s", backend, out_dir, {k: v for k, v in info.items() if k != "views"})
     return out_dir
 

@@ -34,6 +34,7 @@ thresholds and reported distances are in mm.
 from __future__ import annotations
 
 import itertools
+from concurrent.futures import ThreadPoolExecutor
 import logging
 from dataclasses import dataclass
 
@@ -51,7 +52,7 @@ TIDY_COLUMNS: tuple[str, ...] = (
     "chamfer_pred_to_gt_mm", "chamfer_gt_to_pred_mm", "chamfer_mm",
 )
 METRIC_COLUMNS: tuple[str, ...] = ("d_mm", "a_deg", "precision", "recall", "fscore")
-_CHUNK = 1 << 18  # query points per KD-tree call: bounds memory to ~100 MB at k = 8
+_CHUNK = 1 << 18  # query points per KD-tree call (two calls run at a time): bounds memory to ~200 MB
 
 
 @dataclass
@@ -203,7 +204,7 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
     # squares summed in float32 (relative); both bounded with a wide margin
     slack = 1e-6 * max(tg.scale, float(np.abs(qp).max(initial=0.0)) + lam * float(np.sqrt(qt2.max(initial=0.0))))
 
-    for s in range(0, n, _CHUNK):
+    def chunk(s: int) -> None:
         e = min(s + _CHUNK, n)
         nn[s:e] = tg.tree3.query(qp[s:e], k=1, distance_upper_bound=bound)[0]  # exact, float64
         # still undecided somewhere; a zero query tangent passes no angle test: nothing to search
@@ -229,6 +230,11 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
         far = s + np.flatnonzero(~np.isfinite(nn[s:e]))  # nearest target beyond max d (for Chamfer)
         if far.size:
             nn[far] = tg.tree3.query(qp[far], k=1)[0]
+
+    # two chunks at a time: the KD-tree queries are parallel already, the numpy tests around them
+    # are not; chunks write disjoint rows of ``correct`` / ``nn`` (``hits`` only ever gets True)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(chunk, range(0, n, _CHUNK)))
     return correct, nn, None if hits is None else hits[:m]
 
 
@@ -312,19 +318,26 @@ def _check_frames(pp: np.ndarray, gp: np.ndarray, r_max_m: float) -> None:
 
 def _evaluate(pred: StrandSet, gt: StrandSet, cfg: StrandMetricConfig) -> tuple[pd.DataFrame, dict[str, float]]:
     cfg.validate()
-    pp, pt = _prepare(pred, "pred", 0, cfg)
-    gp, gt_t = _prepare(gt, "gt", 1, cfg)
     thr = tuple((float(d), float(a)) for d, a in cfg.thresholds)
-    _check_frames(pp, gp, max(d for d, _ in thr) * 1e-3)
-    # Points in Z order: queries that follow each other and the data they visit lie close in memory.
-    # Only means are reported, so the order of the points does not matter otherwise.
-    order = _spatial_order(pp)
-    pp, pt = pp[order], pt[order]
-    order = _spatial_order(gp)
-    gp, gt_t = gp[order], gt_t[order]
+
+    def side(strands: StrandSet, name: str, side_id: int) -> tuple[np.ndarray, np.ndarray]:
+        p, t = _prepare(strands, name, side_id, cfg)
+        # Points in Z order: queries that follow each other and the data they visit lie close in
+        # memory. Only means are reported, so the order of the points does not matter otherwise.
+        order = _spatial_order(p)
+        return p[order], t[order]
+
+    # the two sides are independent until the search: prepare them and build their trees on two
+    # threads (numpy and the KD-tree builds release the GIL)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        fp, fg = pool.submit(side, pred, "pred", 0), pool.submit(side, gt, "gt", 1)
+        (pp, pt), (gp, gt_t) = fp.result(), fg.result()
+        _check_frames(pp, gp, max(d for d, _ in thr) * 1e-3)
+        tg, tp = pool.submit(_Targets, gp, gt_t, thr), pool.submit(_Targets, pp, pt, thr)
+        targets_gt, targets_pred = tg.result(), tp.result()
     # precision: pred -> gt; every passing pair found there also proves its gt point for recall
-    ok_p, nn_p, gt_hit = _search(pp, pt, _Targets(gp, gt_t, thr), thr, mark_hits=True)
-    ok_r, nn_r, _ = _search(gp, gt_t, _Targets(pp, pt, thr), thr, known=gt_hit)  # recall: gt -> pred
+    ok_p, nn_p, gt_hit = _search(pp, pt, targets_gt, thr, mark_hits=True)
+    ok_r, nn_r, _ = _search(gp, gt_t, targets_pred, thr, known=gt_hit)  # recall: gt -> pred
     P = 100.0 * ok_p.mean(axis=0)
     R = 100.0 * ok_r.mean(axis=0)
     F = np.where(P + R > 0, 2.0 * P * R / np.where(P + R > 0, P + R, 1.0), 0.0)

@@ -116,8 +116,8 @@ def test_too_few_views_left_raises_naming_views(tmp_path):
 @pytest.fixture(scope="module")
 def colour_model(tmp_path_factory):
     """A 1x1-conv ONNX model with fixed weights: logits (bg, hair, person) = 10 (B, R, G)."""
-    torch = pytest.importorskip("torch")
-    pytest.importorskip("onnx")
+    import onnx  # noqa: F401 - a dependency: fail, do not skip, when it is missing
+    import torch
     conv = torch.nn.Conv2d(3, 3, 1)
     with torch.no_grad():
         conv.weight.zero_()
@@ -131,7 +131,7 @@ def colour_model(tmp_path_factory):
 
 
 def test_onnx_backend_labels_by_colour(tmp_path, colour_model):
-    pytest.importorskip("onnxruntime")
+    import onnxruntime  # noqa: F401 - a dependency: fail, do not skip, when it is missing
     root = _scene(tmp_path, hair=False, bust=False)
     cfg = M.OnnxMaskConfig(colour_model, input_size=(32, 32), mean=(0, 0, 0), std=(1, 1, 1),
                            hair_class_ids=(1,), person_class_ids=(2,), output="logits")
@@ -154,7 +154,7 @@ def test_onnx_backend_labels_by_colour(tmp_path, colour_model):
 
 
 def test_onnx_config_errors(tmp_path, colour_model):
-    pytest.importorskip("onnxruntime")
+    import onnxruntime  # noqa: F401 - a dependency: fail, do not skip, when it is missing
     with pytest.raises(ValueError, match="missing.onnx: ONNX model file not found"):
         M.OnnxBackend(M.OnnxMaskConfig(tmp_path / "missing.onnx"))
     with pytest.raises(ValueError, match="class ids .* outside the model's 3 output classes"):

@@ -98,7 +98,7 @@ def test_matches_official_formula_bruteforce():
 
 
 def test_dog_matches_skimage():
-    skf = pytest.importorskip("skimage.filters")
+    import skimage.filters as skf
     img = texture(50, 60, seed=1)
     grey = (img[..., 0].astype(np.float64) * sum(O.GREY_WEIGHTS)) / 255.0
     ref = skf.difference_of_gaussians(grey, 0.4, 10)
@@ -253,10 +253,7 @@ def test_synthetic_subject_against_gt_strands(tmp_path: Path):
     18-20 deg at 512 px, so the hard bound here is 35 deg (random orientations give 45 deg) and
     a 90-degree-rotated GT must be far worse; see the issue #3 report.
     """
-    try:
-        from hairlib.synth.subject import SyntheticSubjectConfig, generate_subject
-    except ImportError as e:  # the synthetic renderer is another engineer's module
-        pytest.skip(f"hairlib.synth.subject not importable yet: {e}")
+    from hairlib.synth.subject import SyntheticSubjectConfig, generate_subject
     from hairlib.io.images import read_image, read_mask
     from hairlib.io.scene import load_scene
     from hairlib.io.strands import read_strands

@@ -151,7 +151,7 @@ def _lambda(thresholds: tuple[tuple[float, float], ...]) -> float:
 class _Targets:
     """The target side of the search: points, tangents and the trees built on them.
 
-    ``tree3``: 3D float64 KD-tree (exact nearest neighbour, Chamfer). ``tree6``: float32 KD-tree over
+    ``tree3``: 3D float32 KD-tree (nearest neighbour for Chamfer, ~1e-7 relative). ``tree6``: float32 KD-tree over
     the 2m points ``(q, +lambda t_q)`` and ``(q, -lambda t_q)`` (undirected tangents), so that
     ``min_s |(p, lambda t_p) - (q, s lambda t_q)|^2 = |p - q|^2 + lambda^2 (|t_p|^2 + |t_q|^2 - 2 |t_p . t_q|)``.
     """
@@ -161,7 +161,7 @@ class _Targets:
         self.lam = _lambda(thresholds)
         self.t2max = float(np.einsum("mc,mc->m", tangents, tangents).max())
         self.scale = float(np.abs(points).max()) + self.lam * np.sqrt(self.t2max)
-        self.tree3 = KDTree(np.ascontiguousarray(points, dtype=np.float64))
+        self.tree3 = KDTree(np.ascontiguousarray(points, dtype=np.float32))
         six = np.empty((2 * self.m, 6), dtype=np.float32)
         six[: self.m, :3] = six[self.m:, :3] = points
         np.multiply(tangents, self.lam, out=six[: self.m, 3:])
@@ -206,7 +206,8 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
 
     def chunk(s: int) -> None:
         e = min(s + _CHUNK, n)
-        nn[s:e] = tg.tree3.query(qp[s:e], k=1, distance_upper_bound=bound)[0]  # exact, float64
+        # nearest neighbour (Chamfer): found in the float32 tree, its distance recomputed in float64
+        nn[s:e] = _exact_nn(tg, qp[s:e], bound)
         # still undecided somewhere; a zero query tangent passes no angle test: nothing to search
         todo = s + np.flatnonzero(~correct[s:e].all(axis=1) & (qt2[s:e] > 0))
         k = min(k0, 2 * m)
@@ -229,13 +230,27 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
             k = min(2 * k, 2 * m)
         far = s + np.flatnonzero(~np.isfinite(nn[s:e]))  # nearest target beyond max d (for Chamfer)
         if far.size:
-            nn[far] = tg.tree3.query(qp[far], k=1)[0]
+            nn[far] = _exact_nn(tg, qp[far], None)
 
     # two chunks at a time: the KD-tree queries are parallel already, the numpy tests around them
     # are not; chunks write disjoint rows of ``correct`` / ``nn`` (``hits`` only ever gets True)
     with ThreadPoolExecutor(max_workers=2) as pool:
         list(pool.map(chunk, range(0, n, _CHUNK)))
     return correct, nn, None if hits is None else hits[:m]
+
+
+def _exact_nn(tg: _Targets, p: np.ndarray, bound: float | None) -> np.ndarray:
+    """(n,) float64 distance from each of ``p`` (n, 3) to its nearest target (inf beyond ``bound``):
+    the neighbour comes from the float32 tree, the distance is recomputed exactly in float64."""
+    kw = {} if bound is None else {"distance_upper_bound": bound * (1.0 + 1e-5)}
+    _, idx = tg.tree3.query(np.ascontiguousarray(p, dtype=np.float32), k=1, **kw)
+    idx = idx.astype(np.int64).reshape(-1)
+    ok = idx < tg.m
+    out = np.full(len(p), np.inf)
+    out[ok] = np.linalg.norm(tg.points[idx[ok]] - p[ok], axis=1)
+    if bound is not None:
+        out[out > bound] = np.inf
+    return out
 
 
 def _test(tg: _Targets, idx: np.ndarray, p: np.ndarray, t: np.ndarray, d_m: np.ndarray, cos_a: np.ndarray,

@@ -74,6 +74,7 @@ def test_scene_folder_and_normalisation(video, built):
     again = load_scene(scene.root)
     assert again.num_views == scene.num_views
     assert again.meta["sfm_to_metres"] is None and again.meta["source"] == "video"
+    assert again.meta["scene_units"] == "sfm" and "ground_truth" not in again.meta  # no truth_dir given
     assert (tmp / "work" / "colmap" / "sparse" / "cameras.bin").is_file()
     assert len(again.meta["sharpness_log"]["frame"]) == video.config.num_frames
     w, h = scene.cameras[0].width, scene.cameras[0].height

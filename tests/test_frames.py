@@ -16,6 +16,7 @@ from hairlib.io.images import read_image, write_image
 from hairlib.preprocess.frames import (
     FRAMES_CSV,
     blur_flags,
+    check_video_input,
     pick_nearest,
     read_frames_csv,
     read_video_frames,
@@ -139,3 +140,19 @@ def test_blur_flags_and_pick_nearest():
     assert np.flatnonzero(q).tolist() == [3, 7]
     assert pick_nearest(np.array([0.0, 1.0, 2.0, 3.0]), np.array([0.1, 0.2])) == [0, 1]
     assert pick_nearest(np.array([5.0, 180.0, 355.0]), np.array([0.0, 175.0]), period=360.0) == [0, 1]
+
+
+def test_check_video_input_names_the_file(video, tmp_path):
+    info = check_video_input(video.video_path)
+    assert info["kind"] == "video" and info["first_frame_hw"] == (video.config.height, video.config.width)
+    assert check_video_input(video.frames_dir)["kind"] == "folder"
+    empty, junk, text = tmp_path / "empty.mp4", tmp_path / "junk.mov", tmp_path / "notes.txt"
+    empty.write_bytes(b"")
+    junk.write_bytes(b"\x00garbage" * 50)
+    text.write_text("hello")
+    (tmp_path / "no_frames").mkdir()
+    for path, msg in ((tmp_path / "gone.mp4", "no such video"), (empty, "empty video file"),
+                      (junk, "unreadable video"), (text, "is not a video"), (tmp_path / "no_frames", "no PNG/JPEG")):
+        with pytest.raises(ValueError, match=msg) as e:
+            check_video_input(path)
+        assert str(path) in str(e.value)

@@ -121,3 +121,53 @@ def test_too_few_views(subject):
             fit_head(scene, one, template_head())
     with pytest.raises(ValueError, match="landmarks are for views"):
         fit_head(scene, Landmarks(lmk.points[:2], lmk.confidence[:2], lmk.has_face[:2], ["a", "b"]), template_head())
+
+
+def test_metric_scene_reports_the_scale_but_keeps_metres(fitted, tmp_path):
+    from hairlib.head import scene_to_metres
+
+    fit, _ = fitted
+    assert fit.scene_units == "m" and fit.scene_to_metres == 1.0
+    write_head_fit(tmp_path, fit)
+    tr = json.loads((tmp_path / "transform.json").read_text())
+    assert tr["scene_units"] == "m" and not tr["applied"] and scene_to_metres(tmp_path) == 1.0
+    assert tr["fit_scale"] == pytest.approx(fit.scale) and tr["head_fit_scene_to_metres"] == pytest.approx(1 / fit.scale)
+    assert abs(tr["head_fit_scene_to_metres"] - 1.0) < 0.02  # reported: ~1 on a metric synthetic scene
+
+
+def test_sfm_scene_scale_direction(subject, tmp_path):
+    """A scene k times larger than metres, marked as SfM units: the fit's scale is k and
+    scene_to_metres = 1 / k brings the fitted head back onto the true one in metres."""
+    from hairlib.head import points_to_metres, scene_to_metres, strands_to_metres
+    from hairlib.head.fit import read_transform
+    from hairlib.io.strandset import StrandSet
+
+    scene, _, gt = subject
+    lmk = synthetic_landmarks(scene, noise_px=2.0, seed=0)  # fresh: test_too_few_views edits the shared one
+    k = 3.7  # X_sfm = k X_metres: same pixels, camera translations times k
+    cams = [Camera(c.K, c.R, k * c.t, c.width, c.height) for c in scene.cameras]
+    sfm = type(scene)(scene.names, cams, scene.image_paths, root=scene.root, meta={"scene_units": "sfm"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fit = fit_head(sfm, lmk, template_head(), stage_iters=(60, 40))
+    assert fit.scene_units == "sfm" and fit.scale == pytest.approx(k, rel=0.02)
+    assert fit.scene_to_metres == pytest.approx(1.0 / fit.scale, rel=1e-12)
+    write_head_fit(tmp_path, fit)
+    assert scene_to_metres(tmp_path) == pytest.approx(1.0 / k, rel=0.02)
+    head_m = points_to_metres(fit.vertices, tmp_path)
+    err = np.linalg.norm(head_m - gt["vertices"], axis=1)[template_head().v_template[:, 1] > HEAD_Y].mean()
+    assert err < 4e-3, err
+    toy = StrandSet.from_array(np.full((2, 3, 3), k, np.float32))
+    assert np.allclose(strands_to_metres(toy, tmp_path).points, k * scene_to_metres(tmp_path), rtol=1e-6)
+    tr = json.loads((tmp_path / "transform.json").read_text())
+    M = np.array(tr["model_to_metres"])  # model metres -> metric scene frame: a rigid motion (scale ~1)
+    assert abs(np.cbrt(np.linalg.det(M[:3, :3])) - 1.0) < 0.02
+    # bad inputs name the file or key
+    (tmp_path / "transform.json").write_text(json.dumps({**tr, "scene_to_metres": -1}))
+    with pytest.raises(ValueError, match="transform.json: key 'scene_to_metres'"):
+        read_transform(tmp_path)
+    with pytest.raises(ValueError, match="transform.json: not found"):
+        scene_to_metres(tmp_path / "nothing")
+    odd = type(scene)(scene.names, cams, scene.image_paths, root=scene.root, meta={"scene_units": "mm"})
+    with pytest.raises(ValueError, match="scene.json: key 'scene_units'"):
+        fit_head(odd, lmk, template_head())

@@ -129,6 +129,80 @@ def import_scene(source: str | Path, kind: str, out_dir: str | Path) -> Path:
     return out_dir
 
 
+def synthetic_video(out_dir: str | Path, settings: dict[str, Any]) -> Path:
+    """Rule ``synthetic_video``: render a synthetic orbit video with ground truth
+    (``hairlib.synth.video``: video.mp4, frames/, masks/, masks_hair/, gt/, truth.npz) into
+    ``out_dir``, atomically.
+
+    Args:
+        settings: keys of :class:`hairlib.synth.video.OrbitVideoConfig` (config key
+            ``subjects[].synthetic_video``); ``blurred`` a list of frame indices.
+    Raises:
+        ValueError naming the key: unknown or out-of-range settings; an OpenCV without mp4 output.
+    """
+    from .synth.video import OrbitVideoConfig, render_orbit_video
+
+    settings = dict(settings)
+    fields = OrbitVideoConfig.__dataclass_fields__
+    unknown = sorted(set(settings) - set(fields))
+    if unknown:
+        raise ValueError(f"config key 'synthetic_video': unknown key(s) {unknown}; known: {sorted(fields)}")
+    if "blurred" in settings:
+        settings["blurred"] = tuple(int(i) for i in settings["blurred"])
+    cfg = OrbitVideoConfig(**settings)
+    cfg.validate()
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        video = render_orbit_video(cfg, tmp)
+        if video.video_path is None:
+            raise ValueError(f"{out_dir}: this OpenCV build cannot write mp4 (fourcc mp4v); the frames rule needs one")
+    log.info("synthetic orbit video (%d frames, %dx%d) written to %s", cfg.num_frames, cfg.width, cfg.height, out_dir)
+    return out_dir
+
+
+def video_frames(video: str | Path, out_dir: str | Path, *, num_frames: int, options: dict[str, Any] | None = None) -> Path:
+    """Rule ``frames``: select ``num_frames`` sharp frames of a video (or frame folder) spread in
+    time or angle (:func:`hairlib.preprocess.frames.select_frames`), written atomically to
+    ``out_dir`` (NNN.png + frames.csv); on error nothing is written and an older ``out_dir`` stays.
+
+    Args:
+        options: other keyword arguments of ``select_frames`` (spread, max_height, min_sharpness,
+            blur_quantile, rotate); None values are dropped.
+    """
+    from .preprocess.frames import select_frames
+
+    opts = {k: v for k, v in (options or {}).items() if v is not None}
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        sel = select_frames(video, tmp, int(num_frames), **opts)
+    log.info("frames: %d of %d frames of %s selected (%s spread) -> %s", len(sel.paths), len(sel.records), video,
+             sel.spread, out_dir)
+    return out_dir
+
+
+def video_scene(frames_dir: str | Path, out_dir: str | Path, *, work_dir: str | Path,
+                options: dict[str, Any] | None = None, truth_dir: str | Path | None = None) -> Path:
+    """Rule ``colmap``: COLMAP SfM of the selected frames and the normalised scene folder
+    (:func:`hairlib.preprocess.normalise.build_video_scene`), written atomically to ``out_dir``.
+    The scene is in SfM units (scene.json ``scene_units: sfm``); the head rule finds the factor to
+    metres. ``work_dir`` keeps COLMAP's database and sparse model.
+
+    Args:
+        options: keyword arguments of ``build_video_scene`` (matcher, camera_model, num_threads).
+        truth_dir: a synthetic orbit-video folder whose masks and ground truth go into the scene.
+    """
+    from .preprocess.normalise import build_video_scene
+
+    opts = {k: v for k, v in (options or {}).items() if v is not None}
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        scene = build_video_scene(frames_dir, tmp, work_dir=work_dir, truth_dir=truth_dir, overwrite=True, **opts)
+    gt = scene.meta.get("ground_truth")
+    log.info("video scene: %d views registered -> %s%s", scene.num_views, out_dir,
+             f" (true sfm_to_metres {gt['sfm_to_metres']:.6g})" if gt else "")
+    return out_dir
+
+
 def find_gt_strands(scene_dir: str | Path) -> Path:
     """The ground-truth strands file of a scene folder (``gt/strands.<ext>``)."""
     from .io.strands import SUPPORTED_EXTENSIONS
@@ -236,7 +310,10 @@ def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options:
 
 def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, model_cfg: dict[str, Any], *,
              device: str = "auto") -> Path:
-    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view."""
+    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view.
+
+    ``out_dir/transform.json`` gets the scene's metric factor (``scene_to_metres``: 1 / fit
+    scale for SfM-unit video scenes, 1 for metric scenes; ``hairlib.head.scene_to_metres``)."""
     from .device import resolve_device
     from .head.fit import fit_head_dir
     from .head.model import load_head_model
@@ -252,7 +329,8 @@ def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Pa
     with atomic_output_dir(out_dir) as tmp:
         fit = fit_head_dir(scene_dir, landmarks_dir, tmp, model=model,
                            device=str(resolve_device(device)), silhouette=bool(model_cfg.get("silhouette", False)))
-    log.info("head fit written to %s (%s)", out_dir, type(fit).__name__)
+    log.info("head fit written to %s: scale %.5g, scene units %s, scene_to_metres %.6g (transform.json)", out_dir,
+             fit.scale, fit.scene_units, fit.scene_to_metres)
     return out_dir
 
 
@@ -393,7 +471,10 @@ def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dic
 
 def segnet(out_pt: str | Path, *, profile: str, device: str = "auto", seed: int = 0) -> Path:
     """Rule ``segnet``: train the segmentation network of the 'learned' mask backend on synthetic
-    renders (data cache, checkpoints and reports in ``results/models/runs/segnet-<key>/``)."""
+    renders (data cache, checkpoints and reports in ``results/models/runs/segnet-<key>/``, the key
+    hashing profile, seed and code). Reports in ``<run>/reports/``: ``segnet_eval.{csv,md}``
+    (held-out synthetic IoU per class), ``astronaut_overlay.png`` and ``astronaut.md`` (the
+    network on the real photo ``skimage.data.astronaut()``), ``segnet_train.json``."""
     import hashlib
 
     from .preprocess.segnet import train_segnet

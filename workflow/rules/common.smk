@@ -16,15 +16,41 @@ if len(SUBJECTS) != len(config["subjects"]):
     ids = [s["id"] for s in config["subjects"]]
     dup = sorted({i for i in ids if ids.count(i) > 1})
     raise ValueError(f"config key 'subjects': duplicate id(s) {dup}")
+def check_video_source(sid):
+    """Video subjects: a readable video file or a folder of frames at config key subjects[sid].path,
+    or (no path) a synthetic orbit video generated from subjects[sid].synthetic_video. Checked when
+    the workflow is parsed, so a bad input stops before any job runs (nothing in results/ is touched)."""
+    s = SUBJECTS[sid]
+    if s.get("synthetic_video") is not None and "path" in s:
+        raise ValueError(f"config key 'subjects[{sid}]': give either 'path' (your video) or 'synthetic_video' (generated), not both")
+    if "path" not in s:
+        if s.get("synthetic_video") is None:
+            raise ValueError(f"config key 'subjects[{sid}].path' is required for kind 'video' "
+                             f"(a video file or a folder of frames; or give 'synthetic_video' settings)")
+        return
+    from hairlib.preprocess.frames import check_video_input
+
+    try:
+        check_video_input(s["path"])
+    except ValueError as e:
+        raise ValueError(f"config key 'subjects[{sid}].path': {e}") from None
+
+
 for _sid, _s in SUBJECTS.items():
+    if _s["kind"] != "video" and _s.get("synthetic_video") is not None:
+        raise ValueError(f"config key 'subjects[{_sid}].synthetic_video' is only for kind 'video'")
     if _s["kind"] == "synthetic":
         if "path" in _s:
             raise ValueError(f"config key 'subjects[{_sid}].path': synthetic subjects are generated, give 'synthetic' settings instead")
+    elif _s["kind"] == "video" and "path" not in _s:
+        check_video_source(_sid)
     else:
         if "path" not in _s:
             raise ValueError(f"config key 'subjects[{_sid}].path' is required for kind '{_s['kind']}'")
         if not os.path.exists(_s["path"]):
             raise ValueError(f"config key 'subjects[{_sid}].path': {_s['path']!r} does not exist")
+        if _s["kind"] == "video":
+            check_video_source(_sid)
 SUBJECT_IDS = list(SUBJECTS)
 EVAL = config["evaluation"]
 
@@ -61,10 +87,59 @@ def synthetic_settings(wildcards):
 BASELINES = ("gt", "gt_offset")
 
 
+def is_synthetic_video(sid):
+    """A video subject rendered by rule synthetic_video (it has ground truth and rendered masks)."""
+    return SUBJECTS[sid]["kind"] == "video" and SUBJECTS[sid].get("synthetic_video") is not None
+
+
+def video_source(wildcards):
+    """Input of rule frames: the configured video (file or frame folder), or the folder of rule
+    synthetic_video (a directory output; the mp4 inside it is :func:`video_file`)."""
+    sid = wildcards.subject
+    return f"results/{sid}/source" if is_synthetic_video(sid) else SUBJECTS[sid]["path"]
+
+
+def video_file(wildcards):
+    """The video file (or frame folder) that rule frames reads."""
+    sid = wildcards.subject
+    return f"results/{sid}/source/video.mp4" if is_synthetic_video(sid) else SUBJECTS[sid]["path"]
+
+
+def colmap_inputs(wildcards):
+    inputs = {"frames": f"results/{wildcards.subject}/frames"}
+    if is_synthetic_video(wildcards.subject):
+        inputs["truth"] = f"results/{wildcards.subject}/source"
+    return inputs
+
+
+def video_settings(sid):
+    """frames / colmap options of a video subject (config key subjects[sid].video; sizes from the profile)."""
+    v = dict(SUBJECTS[sid].get("video") or {})
+    out = resolve_profile(PROFILE, "video", {"num_frames": v.pop("num_frames", None)})
+    out.update(v)
+    return out
+
+
+def frames_options(sid):
+    v = video_settings(sid)
+    return {k: v.get(k) for k in ("spread", "max_height", "min_sharpness", "blur_quantile", "rotate")}
+
+
+def colmap_options(sid):
+    v = video_settings(sid)
+    return {"matcher": v.get("matcher"), "camera_model": v.get("camera_model")}
+
+
+def synthetic_video_settings(wildcards):
+    settings = dict(SUBJECTS[wildcards.subject]["synthetic_video"])
+    settings["seed"] = int(settings.get("seed", 0)) + int(config["seed"])
+    return settings
+
+
 def landmark_backend(sid):
     backend = SUBJECTS[sid]["landmarks"]["backend"]
     if backend == "auto":
-        return "synthetic" if SUBJECTS[sid]["kind"] == "synthetic" else "mediapipe"
+        return "synthetic" if SUBJECTS[sid]["kind"] == "synthetic" or is_synthetic_video(sid) else "mediapipe"
     return backend
 
 
@@ -82,6 +157,8 @@ def landmark_options(sid):
 def mask_backend(sid):
     backend = SUBJECTS[sid]["masks"]["backend"]
     if backend == "auto":
+        if is_synthetic_video(sid):  # the rendered hair / person masks travel into the scene
+            return "provided"
         return "provided" if SUBJECTS[sid]["kind"] in ("synthetic", "multiview") else "learned"
     return backend
 

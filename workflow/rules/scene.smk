@@ -41,13 +41,34 @@ rule import_scene:
         "../scripts/import_scene.py"
 
 
+rule synthetic_video:
+    output:
+        source=directory("results/{subject}/source"),
+    params:
+        settings=synthetic_video_settings,
+        code=code_hash("synth", "head", "io"),
+    log:
+        "logs/synthetic_video/{subject}.log",
+    benchmark:
+        "benchmarks/synthetic_video/{subject}.tsv"
+    wildcard_constraints:
+        subject=wildcard_regex([sid for sid in ids_of_kind("video") if is_synthetic_video(sid)]),
+    threads: workflow.cores
+    resources:
+        mem_mb=4000,
+    script:
+        "../scripts/synthetic_video.py"
+
+
 rule frames:
     input:
-        video=lambda wc: SUBJECTS[wc.subject]["path"],
+        video=video_source,
     output:
         frames=directory("results/{subject}/frames"),
     params:
-        num_frames=resolve_profile(PROFILE, "video", {})["num_frames"],
+        video=video_file,
+        num_frames=lambda wc: video_settings(wc.subject)["num_frames"],
+        options=lambda wc: frames_options(wc.subject),
         code=code_hash("preprocess"),
     log:
         "logs/frames/{subject}.log",
@@ -64,11 +85,13 @@ rule frames:
 
 rule colmap:
     input:
-        frames="results/{subject}/frames",
+        unpack(colmap_inputs),
     output:
         scene=directory("results/{subject}/scene"),
     params:
-        code=code_hash("preprocess", "io"),
+        options=lambda wc: colmap_options(wc.subject),
+        work_dir=lambda wc: f"results/{wc.subject}/colmap",
+        code=code_hash("preprocess", "io", "synth"),
     log:
         "logs/colmap/{subject}.log",
     benchmark:

@@ -42,7 +42,8 @@ properties:
           description: >
             Input type: 'synthetic' (generated on the fly with ground truth), 'multiview'
             (a scene folder in hairlib's format), 'h3ds' (an H3DS scene folder, read as is),
-            'video' (a phone video or a folder of frames; needs issue #4's frames and colmap stages).
+            'video' (a phone video or a folder of frames at 'path', or a synthetic orbit video from
+            'synthetic_video'; rules frames and colmap).
           type: string
           enum: [synthetic, multiview, h3ds, video]
         path:
@@ -156,6 +157,129 @@ properties:
               type: integer
               minimum: 0
               default: 0
+        video:
+          description: >
+            Frame selection and structure from motion of 'video' subjects (rules frames and colmap,
+            issue #4; ignored for other kinds). The scene comes out in SfM units; the head fit gives
+            the factor to metres (results/{subject}/head/transform.json, key scene_to_metres).
+          type: object
+          default: {}
+          additionalProperties: false
+          properties:
+            num_frames:
+              description: Frames to select (K; the paper uses 60); default from the profile (test 16, preview and paper 60).
+              type: integer
+              minimum: 8
+              maximum: 999
+            spread:
+              description: >
+                'time' (the sharp frames nearest K instants evenly spaced in time) or 'angle' (a first
+                COLMAP pass on a subsample, then K equally spaced viewing azimuths, as the paper means).
+              type: string
+              enum: [time, angle]
+              default: time
+            max_height:
+              description: Downscale selected frames taller than this (pixels); unset keeps the video's size.
+              type: integer
+              minimum: 64
+            min_sharpness:
+              description: A frame is blurred when its variance of the Laplacian is below this fraction of its neighbours' median.
+              type: number
+              minimum: 0
+              exclusiveMaximum: 1
+              default: 0.5
+            blur_quantile:
+              description: Also drop this lowest fraction of sharpness scores of the video (0 = off).
+              type: number
+              minimum: 0
+              exclusiveMaximum: 1
+              default: 0.0
+            rotate:
+              description: Extra clockwise rotation (degrees) for videos whose rotation tag the decoder ignores.
+              type: integer
+              enum: [0, 90, 180, 270]
+              default: 0
+            matcher:
+              description: COLMAP matching, 'sequential' (circular window, loop closure for an orbit) or 'exhaustive' (all pairs, up to ~100 frames).
+              type: string
+              enum: [sequential, exhaustive]
+              default: sequential
+            camera_model:
+              description: Shared COLMAP camera, 'SIMPLE_RADIAL' (undistorted to PINHOLE afterwards) or 'PINHOLE'.
+              type: string
+              enum: [SIMPLE_RADIAL, PINHOLE]
+              default: SIMPLE_RADIAL
+        synthetic_video:
+          description: >
+            For a 'video' subject without 'path': render a synthetic orbit video of a synthetic subject
+            (rule synthetic_video, hairlib.synth.video) into results/{subject}/source/ and use it as the
+            input; it carries ground truth (true cameras, masks, head), so the default backends become
+            'provided' masks and 'synthetic' landmarks and the recovered metric scale can be checked.
+            Keys and defaults: hairlib.synth.video.OrbitVideoConfig.
+          type: object
+          additionalProperties: false
+          properties:
+            num_frames:
+              description: Frames in the video.
+              type: integer
+              minimum: 8
+              maximum: 2000
+            width:
+              description: Frame width, pixels.
+              type: integer
+              minimum: 64
+              maximum: 2048
+            height:
+              description: Frame height, pixels.
+              type: integer
+              minimum: 64
+              maximum: 2048
+            fov_deg:
+              description: Horizontal field of view, degrees.
+              type: number
+            orbit_radius:
+              description: Camera distance to the head centre, metres.
+              type: number
+            elevation_deg:
+              description: Camera elevation above the head centre, degrees.
+              type: number
+            arc_deg:
+              description: Azimuth range of the orbit, degrees (360 = closed).
+              type: number
+            speed_variation:
+              description: Hand-held speed variation a in azimuth(s) = arc (s + a sin(2 pi s) / (2 pi)).
+              type: number
+            blurred:
+              description: Frame indices given motion blur (the frames rule must skip them).
+              type: array
+              items: {type: integer, minimum: 0}
+            blur_px:
+              description: Motion-blur kernel length, pixels.
+              type: integer
+              minimum: 3
+            num_strands:
+              description: Hair strands rendered.
+              type: integer
+              minimum: 0
+            style:
+              description: Hairstyle curl class.
+              type: string
+              enum: [straight, wavy, curly]
+            length:
+              description: Hairstyle length class.
+              type: string
+              enum: [short, medium, long]
+            spp:
+              description: Samples per pixel.
+              type: integer
+              minimum: 1
+            fps:
+              description: Frame rate of the mp4.
+              type: number
+            seed:
+              description: Subject, texture and sampler seed; added to the global seed.
+              type: integer
+              minimum: 0
   head:
     description: The head model fitted to every subject's landmarks (issue #3).
     type: object

@@ -1,6 +1,6 @@
-"""Rule colmap: structure from motion on the selected frames (issue #4)."""
-from hairlib.pipeline import setup_logging
-from hairlib.preprocess import run_colmap
+"""Rule colmap: structure from motion on the selected frames, the normalised scene (issue #4)."""
+from hairlib.pipeline import setup_logging, video_scene
 
 setup_logging(snakemake.log[0])
-run_colmap(snakemake.input.frames, snakemake.output.scene)
+video_scene(snakemake.input.frames, snakemake.output.scene, work_dir=snakemake.params.work_dir,
+            options=dict(snakemake.params.options), truth_dir=snakemake.input.get("truth"))

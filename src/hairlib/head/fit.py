@@ -25,6 +25,21 @@ triangulated points the head is placed at the scene's normalisation-sphere centr
 
 World transform: X_world = s (R (x - J_0) + J_0) + t, R = Rodrigues(rotation) about the root
 joint J_0 (FLAME's global rotation), x in the model frame; ``model_to_world`` is that 4x4.
+
+Metric scale (issue #4). The model is in metres, so a model length L is s L in scene units and
+
+    scene_to_metres = 1 / s        (X_metres = scene_to_metres * X_scene)
+
+for a scene in SfM units (``scene.json`` ``"scene_units": "sfm"``, video subjects). The scale is
+fitted free in every scene. In a metric scene (synthetic, H3DS, multiview: ``scene_units``
+absent or ``"m"``) scene_to_metres is 1 by definition and the fit's s is only reported (with
+1 / s as ``head_fit_scene_to_metres``): a free s lets a FLAME-layout template fit a real head of
+another size (s absorbs head size, which the 10 shape components of the template do not span),
+which is what works today; fixing s = 1 would push the size error into the pose and landmarks.
+In an SfM scene the same freedom means scene_to_metres carries the subject's head size relative
+to the model's as an error (adult head breadth varies by about +-5%; exact on the synthetic
+video, whose head is the template). ``transform.json`` in the head folder holds the factor;
+:func:`scene_to_metres`, :func:`points_to_metres` and :func:`strands_to_metres` read and apply it.
 """
 
 from __future__ import annotations
@@ -45,6 +60,29 @@ from hairlib.preprocess.landmarks import Landmarks
 
 log = logging.getLogger("hairlib.head")
 MIN_POINTS_PER_VIEW = 4
+TRANSFORM_FILE = "transform.json"
+SCENE_UNITS = ("m", "sfm")
+#: a metric scene whose fitted head is this far from the model's size (|1/s - 1|) is warned about
+METRIC_SCALE_WARN = 0.15
+
+
+def scene_units_of(scene: Scene) -> str:
+    """``"m"`` (metric scene) or ``"sfm"`` (arbitrary SfM units) from ``scene.json`` key ``scene_units``."""
+    units = (scene.meta or {}).get("scene_units", "m")
+    if units not in SCENE_UNITS:
+        where = Path(scene.root) / "scene.json" if scene.root is not None else "scene.json"
+        raise ValueError(f"{where}: key 'scene_units' must be one of {list(SCENE_UNITS)}, got {units!r}")
+    return str(units)
+
+
+def metric_factor(scene_units: str, scale: float) -> float:
+    """scene_to_metres of a head fit with isotropic scale ``scale`` (model metres -> scene units):
+    1 / scale for SfM scenes, exactly 1 for metric ones (module docstring)."""
+    if scene_units not in SCENE_UNITS:
+        raise ValueError(f"head/fit.py: scene_units must be one of {list(SCENE_UNITS)}, got {scene_units!r}")
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"head/fit.py: the fitted scale must be finite and > 0, got {scale!r}")
+    return 1.0 / float(scale) if scene_units == "sfm" else 1.0
 
 
 @dataclass
@@ -75,16 +113,38 @@ class HeadFit:
     landmarks: Landmarks = field(repr=False)
     image_paths: list[Path] = field(default_factory=list, repr=False)
     init: str = "triangulation"
+    scene_units: str = "m"
+
+    @property
+    def scene_to_metres(self) -> float:
+        """Factor from scene units to metres (1 / scale for SfM scenes, 1 for metric ones)."""
+        return metric_factor(self.scene_units, self.scale)
+
+    def transform_json(self) -> dict:
+        """The contents of ``transform.json`` (the scene's metric factor; module docstring)."""
+        f = self.scene_to_metres
+        sfm = self.scene_units == "sfm"
+        return {"scene_units": self.scene_units, "scene_to_metres": f,
+                "fit_scale": float(self.scale), "head_fit_scene_to_metres": 1.0 / float(self.scale),
+                "applied": bool(sfm),
+                "source": ("head fit: scene_to_metres = 1 / fit_scale (the head model is in metres)" if sfm else
+                           "metric scene: scene_to_metres = 1; the fit's scale is reported, not applied"),
+                "model_to_world": self.model_to_world.tolist(),
+                "model_to_metres": (np.diag([f, f, f, 1.0]) @ self.model_to_world).tolist(),
+                "meaning": "X_metres = scene_to_metres * X_scene (same origin and axes as the scene's world frame); "
+                           "model_to_world maps model metres to scene units"}
 
     def to_json(self) -> dict:
         return {"betas": self.betas.tolist(), "rotation_axis_angle": self.rotation.tolist(),
-                "translation_m": self.translation.tolist(), "scale": float(self.scale),
+                "translation": self.translation.tolist(), "scale": float(self.scale),
+                "scene_units": self.scene_units, "scene_to_metres": self.scene_to_metres,
                 "model_to_world": self.model_to_world.tolist(), "model": self.model.name,
                 "view_errors_px": {k: (None if not np.isfinite(v) else round(float(v), 4))
                                    for k, v in self.view_errors_px.items()},
                 "mean_error_px": float(np.nanmean(list(self.view_errors_px.values()))),
                 "views_used": self.views_used, "iterations": self.iterations, "final_loss": float(self.final_loss),
-                "init": self.init, "units": "metres, pixels",
+                "init": self.init,
+                "units": f"translation and vertices in scene units ({self.scene_units}), errors in pixels",
                 "transform": "X_world = scale * (R(rotation) (x - J_0) + J_0) + translation"}
 
 
@@ -179,6 +239,7 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
 
     dev = device if isinstance(device, torch.device) else resolve_device(str(device))
     dt = torch.float64
+    units = scene_units_of(scene)
     if list(landmarks.names) != list(scene.names):
         raise ValueError(f"head/fit.py: landmarks are for views {landmarks.names[:5]}... but the scene "
                          f"{scene.root} has views {scene.names[:5]}... ({landmarks.num_views} vs {scene.num_views})")
@@ -317,13 +378,19 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
     for i, name in enumerate(scene.names):
         m = (landmarks.confidence[i] > 0) & valid if i in used else np.zeros(68, bool)
         errs[name] = float(np.linalg.norm(proj[i][m] - landmarks.points[i][m], axis=1).mean()) if m.any() else float("nan")
-    return HeadFit(b, _rotvec(R), t, s, M, v.cpu().numpy(), Xn, proj, errs, [scene.names[i] for i in used], iters,
-                   final, model, landmarks, list(scene.image_paths), init)
+    fit = HeadFit(b, _rotvec(R), t, s, M, v.cpu().numpy(), Xn, proj, errs, [scene.names[i] for i in used], iters,
+                  final, model, landmarks, list(scene.image_paths), init, units)
+    if units == "m" and abs(1.0 / s - 1.0) > METRIC_SCALE_WARN:
+        log.warning("head fit: metric scene %s but the fitted head is %.2f x the model's size; check the scene's "
+                    "units (an SfM scene needs scene.json 'scene_units': 'sfm')", scene.root, s)
+    log.info("head fit: scale %.5g, scene units %s, scene_to_metres %.6g", s, units, fit.scene_to_metres)
+    return fit
 
 
 # ---------------------------------------------------------------- outputs
 def write_head_fit(out_dir: str | Path, fit: HeadFit) -> Path:
-    """Write head.obj, scalp.obj (with UV), scalp_uv.npz, fit.json and preview.png to ``out_dir``."""
+    """Write head.obj, scalp.obj (with UV), scalp_uv.npz, fit.json, transform.json and preview.png to
+    ``out_dir`` (meshes in scene units; transform.json holds the factor to metres)."""
     from hairlib.io.images import read_image, write_image
     from hairlib.io.meshes import write_mesh
     from hairlib.preprocess.landmarks import landmarks_preview
@@ -337,6 +404,7 @@ def write_head_fit(out_dir: str | Path, fit: HeadFit) -> Path:
     np.savez_compressed(out / "scalp_uv.npz", vertices=sv, faces=sf, uv=suv, vertex_idx=used_idx,
                         scalp_faces=fit.model.scalp_faces)
     (out / "fit.json").write_text(json.dumps(fit.to_json(), indent=2) + "\n")
+    (out / TRANSFORM_FILE).write_text(json.dumps(fit.transform_json(), indent=2) + "\n")
     lmk = fit.landmarks
     names = list(lmk.names)
     cand = [names.index(n) for n in fit.views_used]
@@ -363,3 +431,52 @@ def fit_head_dir(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str 
     fit = fit_head(scene, lmk, head, device=device, **kwargs)
     write_head_fit(out_dir, fit)
     return fit
+
+
+# ---------------------------------------------------------------- metric scale for downstream stages
+def read_transform(head_dir: str | Path) -> dict:
+    """The checked contents of ``head_dir/transform.json`` (written by :func:`write_head_fit`).
+
+    Raises:
+        ValueError naming the file: missing, not JSON, or ``scene_to_metres`` / ``scene_units``
+        missing or invalid.
+    """
+    p = Path(head_dir) / TRANSFORM_FILE
+    if not p.is_file():
+        raise ValueError(f"{p}: not found (the head rule writes it; rerun the head fit of this subject)")
+    try:
+        info = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{p}: not valid JSON ({e})") from e
+    f = info.get("scene_to_metres") if isinstance(info, dict) else None
+    if isinstance(f, bool) or not isinstance(f, (int, float)) or not np.isfinite(f) or f <= 0:
+        raise ValueError(f"{p}: key 'scene_to_metres' must be a finite number > 0, got {f!r}")
+    if info.get("scene_units") not in SCENE_UNITS:
+        raise ValueError(f"{p}: key 'scene_units' must be one of {list(SCENE_UNITS)}, got {info.get('scene_units')!r}")
+    return info
+
+
+def scene_to_metres(head_dir: str | Path) -> float:
+    """The factor from the scene's units to metres, X_metres = f X_scene (``transform.json``).
+
+    1 for metric scenes (synthetic, H3DS, multiview), 1 / s of the head fit for video scenes
+    in SfM units. Every stage that reports metric quantities of a subject calls this.
+    """
+    return float(read_transform(head_dir)["scene_to_metres"])
+
+
+def points_to_metres(points: np.ndarray, head_dir: str | Path) -> np.ndarray:
+    """(..., 3) points (or any lengths) in scene units -> metres, same frame, scaled by
+    :func:`scene_to_metres` (float64 copy)."""
+    return np.asarray(points, dtype=np.float64) * scene_to_metres(head_dir)
+
+
+def strands_to_metres(strands, head_dir: str | Path):
+    """A :class:`hairlib.io.strandset.StrandSet` in scene units -> a new one in metres (points and
+    thickness scaled by :func:`scene_to_metres`; counts, transparency, colours kept)."""
+    from hairlib.io.strandset import StrandSet
+
+    f = scene_to_metres(head_dir)
+    return StrandSet(strands.points * np.float32(f), strands.counts,
+                     None if strands.thickness is None else strands.thickness * np.float32(f),
+                     strands.transparency, strands.colors, info=getattr(strands, "info", ""))

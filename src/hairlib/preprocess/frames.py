@@ -107,6 +107,31 @@ def video_info(path: str | Path) -> dict:
         cap.release()
 
 
+def check_video_input(path: str | Path) -> dict:
+    """Cheap check that ``path`` is a usable video input, for the workflow to run before any job:
+    an existing video file that OpenCV opens and whose first frame decodes, or a folder holding
+    at least one readable PNG / JPEG frame.
+
+    Returns:
+        :func:`video_info` of the input plus "first_frame_hw" (H, W) of its first frame.
+    Raises:
+        ValueError naming the file: missing, empty (0 bytes), unreadable or frame-less video, an
+        unknown extension, a folder without frames, an unreadable first frame.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ValueError(f"{p}: no such video file or frame folder")
+    if p.is_file() and p.suffix.lower() not in VIDEO_EXTS:
+        raise ValueError(f"{p}: extension {p.suffix!r} is not a video ({', '.join(VIDEO_EXTS)}); "
+                         f"give a video file or a folder of PNG/JPEG frames")
+    info = video_info(p)
+    first = next(iter_video_frames(p), None)  # raises ValueError naming the file when undecodable
+    if first is None:
+        raise ValueError(f"{p}: no decodable frame")
+    info["first_frame_hw"] = tuple(int(v) for v in first.image.shape[:2])
+    return info
+
+
 def _open(p: Path) -> cv2.VideoCapture:
     if not p.is_file():
         raise ValueError(f"{p}: video file not found")

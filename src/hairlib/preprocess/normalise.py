@@ -10,10 +10,22 @@ point the cameras look at than 0.8 x the camera distance) are used: the subject 
 video is in the middle of the frame, the background beyond the cameras.
 
 Metric scale: SfM is defined up to a similarity, so the scene written by
-:func:`build_video_scene` is in *SfM units*, not metres. ``scene.json`` stores
-``"sfm_to_metres": null`` until the head-model fit (issue #3; the head model is in metres) finds the
-factor s with X_metres = s * X_sfm; every output then returns to metres by that factor. Consumers
-must check this key before quoting mm.
+:func:`build_video_scene` is in *SfM units*, not metres: ``scene.json`` says
+``"scene_units": "sfm"`` and ``"sfm_to_metres": null`` (unknown when the scene is written). The
+factor comes from the head-model fit (rule ``head``; the head model is in metres): the fit's
+isotropic scale s maps model metres to scene units, so sfm_to_metres = 1 / s. It is kept in
+``results/{subject}/head/transform.json`` (key ``scene_to_metres``), never written back into the
+scene folder (another rule's output); downstream stages read it with
+:func:`hairlib.head.scene_to_metres` and convert with :func:`hairlib.head.points_to_metres` /
+:func:`hairlib.head.strands_to_metres`. The scene's ``"units": "m"`` is only the scene-format
+default (``hairlib.io.scene`` accepts no other value); ``scene_units`` is what counts.
+
+Synthetic videos (``truth_dir``, a folder of :func:`hairlib.synth.video.render_orbit_video`):
+the SfM cameras are aligned to the true ones by a Sim(3) (Umeyama on the camera centres,
+X_true = s R X_sfm + t, so the true sfm_to_metres is s), the rendered hair / person masks of
+the registered frames become the scene's ``masks/``, and the ground truth (``gt/head.npz``,
+``gt/bust.obj``) is mapped into the SfM frame, so the ``synthetic`` landmark backend projects it
+through the SfM cameras; ``scene.json["ground_truth"]`` records the alignment and its errors.
 
 Entry points of the workflow (subject kind ``video``): :func:`select_frames_dir` (rule
 ``frames``) and :func:`build_video_scene` (rule ``colmap``; it accepts a video or the frames
@@ -190,6 +202,7 @@ def build_video_scene(
     matcher: str = "sequential",
     camera_model: str = "SIMPLE_RADIAL",
     person_masks_dir: str | Path | None = None,
+    truth_dir: str | Path | None = None,
     num_threads: int = 2,
     overwrite: bool = False,
 ) -> Scene:
@@ -202,9 +215,16 @@ def build_video_scene(
             there unless SfM succeeds.
         work_dir: where frames/ and colmap/ go (a temporary folder when None).
         person_masks_dir: optional masks named like the frames (NNN.png) for the normalisation.
+        truth_dir: optional synthetic orbit-video folder (``hairlib.synth.video``): its masks
+            and ground truth are carried into the scene (module docstring); needs the frames'
+            source indices (frames.csv), i.e. frames selected from that video.
         other args: see :func:`select_frames` and :func:`hairlib.preprocess.colmap.run_sfm`.
     Returns:
-        the Scene as loaded back (SfM units; meta["sfm_to_metres"] is None, see module doc).
+        the Scene as loaded back (SfM units: meta["scene_units"] == "sfm" and
+        meta["sfm_to_metres"] is None, see module doc).
+    Raises:
+        ValueError naming the folder: as :func:`run_sfm`; a ``truth_dir`` that is not an orbit
+        video, or whose frame count does not match the selected frames.
     """
     from hairlib.io.scene import write_scene
     from hairlib.preprocess.colmap import run_sfm
@@ -222,8 +242,15 @@ def build_video_scene(
             spread_used = sel.spread
         sfm = run_sfm(frames_dir, work / "colmap", matcher=matcher, camera_model=camera_model,
                       num_threads=num_threads)
-        masks = None
-        if person_masks_dir is not None:
+        by_view = {r["view"]: r for r in rows if r["view"]}
+        source_frames = [int(by_view[Path(n).stem]["frame"]) if Path(n).stem in by_view else None for n in sfm.names]
+        masks = hair_masks = truth = None
+        if truth_dir is not None:
+            truth = _load_truth(truth_dir, source_frames)
+            masks = _resized([read_mask(truth["person_masks"][f]) for f in source_frames], sfm.cameras)
+            if truth["hair_masks"] is not None:
+                hair_masks = _resized([read_mask(truth["hair_masks"][f]) for f in source_frames], sfm.cameras)
+        elif person_masks_dir is not None:
             masks = [read_mask(Path(person_masks_dir) / n) for n in sfm.names]
             # undistortion may crop: masks must match the undistorted size
             if any(m.shape != (c.height, c.width) for m, c in zip(masks, sfm.cameras)):
@@ -233,17 +260,104 @@ def build_video_scene(
                          for m, c in zip(masks, sfm.cameras)]
         scale_mat = normalise_scene(sfm.points3d, sfm.cameras, masks)
         images = [read_image(p) for p in sfm.image_paths]
-        by_view = {r["view"]: r for r in rows if r["view"]}
         meta = {
-            "source": "video", "video": str(src), "units": "m", "sfm_to_metres": None,
-            "sfm_units_note": "cameras and scale_mat are in SfM units until sfm_to_metres is set (issue #3)",
+            "source": "video", "video": str(src), "units": "m", "scene_units": "sfm", "sfm_to_metres": None,
+            "sfm_units_note": ("cameras and scale_mat are in SfM units; the factor to metres is "
+                               "results/{subject}/head/transform.json 'scene_to_metres' (hairlib.head.scene_to_metres)"),
             "frame_spread": spread_used,
-            "views": [{"view": f"{i:03d}", "frame_file": n, "source_frame": int(by_view[Path(n).stem]["frame"])
-                       if Path(n).stem in by_view else None} for i, n in enumerate(sfm.names)],
+            "views": [{"view": f"{i:03d}", "frame_file": n, "source_frame": f}
+                      for i, (n, f) in enumerate(zip(sfm.names, source_frames))],
             "dropped_unregistered": sfm.dropped,
             "sharpness_log": {"frame": [int(r["frame"]) for r in rows], "sharpness": [float(r["sharpness"]) for r in rows],
                               "kept": [int(r["kept"]) for r in rows], "reason": [r["reason"] for r in rows]},
             "sfm": sfm.stats,
         }
-        return write_scene(out_scene_dir, images=images, cameras=sfm.cameras, scale_mat=scale_mat, meta=meta,
-                           overwrite=overwrite)
+        if truth is not None:
+            meta["ground_truth"] = align_to_truth(sfm.cameras, [truth["cameras"][f] for f in source_frames])
+            meta["ground_truth"]["truth_dir"] = str(truth_dir)
+        scene = write_scene(out_scene_dir, images=images, cameras=sfm.cameras, scale_mat=scale_mat, meta=meta,
+                            overwrite=overwrite, hair_masks=hair_masks, person_masks=masks if truth is not None else None)
+        if truth is not None:
+            _write_sfm_ground_truth(Path(out_scene_dir) / "gt", truth, meta["ground_truth"])
+        return scene
+
+
+def _resized(masks: list[np.ndarray], cameras: Sequence[Camera]) -> list[np.ndarray]:
+    """Masks resized to their camera's size (frames may be downscaled, undistortion may crop)."""
+    import cv2
+
+    return [m if m.shape == (c.height, c.width) else
+            cv2.resize(m, (c.width, c.height), interpolation=cv2.INTER_LINEAR) for m, c in zip(masks, cameras)]
+
+
+def _load_truth(truth_dir: str | Path, source_frames: list[int | None]) -> dict:
+    """Cameras, masks and ground-truth files of an orbit-video folder, checked against the frames."""
+    from hairlib.preprocess.frames import list_frame_files
+    from hairlib.synth.video import GT_DIR, HAIR_MASKS_DIR, MASKS_DIR, load_orbit_video
+
+    root = Path(truth_dir)
+    video = load_orbit_video(root)
+    n = len(video.cameras)
+    if any(f is None or not 0 <= f < n for f in source_frames):
+        raise ValueError(f"{root}: the selected frames' source indices {source_frames[:8]}... do not fit this "
+                         f"{n}-frame orbit video (frames.csv must come from this video)")
+    person = list_frame_files(root / MASKS_DIR)
+    hair = list_frame_files(root / HAIR_MASKS_DIR) if (root / HAIR_MASKS_DIR).is_dir() else None
+    if len(person) != n or (hair is not None and len(hair) != n):
+        raise ValueError(f"{root}: {len(person)} person masks / {len(hair or [])} hair masks for {n} frames")
+    for name in ("head.npz", "bust.obj"):
+        if not (root / GT_DIR / name).is_file():
+            raise ValueError(f"{root / GT_DIR / name}: missing (render the orbit video again with this hairlib)")
+    return {"cameras": video.cameras, "person_masks": person, "hair_masks": hair, "gt": root / GT_DIR}
+
+
+def align_to_truth(cameras: Sequence[Camera], true_cameras: Sequence[Camera]) -> dict:
+    """Sim(3) X_true = s R X_sfm + t from the camera centres (Umeyama), and the residual errors.
+
+    Args:
+        cameras: N SfM cameras; true_cameras: the N true cameras of the same frames (metres).
+    Returns:
+        JSON-ready dict: sfm_to_metres (= s), R (3x3), t (3,) metres, median / max camera-centre
+        error (metres, after alignment), median rotation error (degrees), num_cameras.
+    """
+    from hairlib.head.fit import umeyama
+
+    if len(cameras) != len(true_cameras) or len(cameras) < 3:
+        raise ValueError(f"preprocess/normalise.py align_to_truth: need >= 3 camera pairs, got {len(cameras)} "
+                         f"and {len(true_cameras)}")
+    C = np.stack([c.center for c in cameras])
+    Ct = np.stack([c.center for c in true_cameras])
+    R, s, t = umeyama(C, Ct)
+    err = np.linalg.norm(C @ (s * R).T + t - Ct, axis=1)
+    rot = [np.degrees(np.arccos(np.clip((np.trace(np.asarray(a.R) @ R.T @ np.asarray(b.R).T) - 1) / 2, -1, 1)))
+           for a, b in zip(cameras, true_cameras)]
+    return {"sfm_to_metres": float(s), "R": R.tolist(), "t": t.tolist(),
+            "centre_error_median_m": float(np.median(err)), "centre_error_max_m": float(err.max()),
+            "rotation_error_median_deg": float(np.median(rot)), "num_cameras": len(cameras),
+            "transform": "X_true = sfm_to_metres * R @ X_sfm + t (true world frame, metres)"}
+
+
+def _write_sfm_ground_truth(gt_out: Path, truth: dict, sim3: dict) -> None:
+    """gt/head.npz and gt/bust.obj of the synthetic video, mapped into the SfM frame (X_sfm =
+    R^T (X_true - t) / s); gt/strands.hair and gt/metres/ keep the metric originals."""
+    import shutil
+
+    from hairlib.io.meshes import read_mesh, write_mesh
+
+    s, R, t = float(sim3["sfm_to_metres"]), np.asarray(sim3["R"]), np.asarray(sim3["t"])
+
+    def to_sfm(X: np.ndarray) -> np.ndarray:
+        return (np.asarray(X, np.float64) - t) @ R / s
+
+    gt_in = Path(truth["gt"])
+    gt_out.mkdir(parents=True, exist_ok=True)
+    with np.load(gt_in / "head.npz") as z:
+        np.savez(gt_out / "head.npz", vertices=to_sfm(z["vertices"]), landmarks3d=to_sfm(z["landmarks3d"]),
+                 betas=z["betas"], units="sfm")
+    mesh = read_mesh(gt_in / "bust.obj")
+    write_mesh(gt_out / "bust.obj", to_sfm(mesh.vertices), np.asarray(mesh.faces))
+    metric = gt_out / "metres"
+    metric.mkdir(exist_ok=True)
+    for p in gt_in.iterdir():
+        if p.is_file():
+            shutil.copy2(p, metric / p.name)

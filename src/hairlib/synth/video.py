@@ -31,8 +31,19 @@ Outputs of :func:`render_orbit_video` (``out_dir``)::
     frames/NNNNN.png     every frame, sRGB (H, W, 3)
     video.mp4            the same frames, cv2.VideoWriter 'mp4v' at ``fps``
     masks/NNNNN.png      person silhouette (hair + bust coverage), [0, 1]
+    masks_hair/NNNNN.png hair coverage, [0, 1]
     truth.npz            K (3, 3), R (N, 3, 3), t (N, 3) OpenCV, metres; azimuth_deg (N,);
-                         blurred (k,) frame indices; head_center (3,), head_radius, orbit_radius
+                         blurred (k,) frame indices; head_center (3,), head_radius, orbit_radius;
+                         landmarks3d (68, 3) metres (the template head at rest, as rendered)
+    gt/head.npz          vertices (V, 3), landmarks3d (68, 3), betas (S,) of the rendered bust, metres
+    gt/bust.obj          the rendered bust mesh, metres
+    gt/strands.hair      the rendered hairstyle, metres (when num_strands > 0)
+
+Everything is in the true world frame in metres; a video scene built from these frames by
+:func:`hairlib.preprocess.normalise.build_video_scene` is in SfM units, and its ``truth_dir``
+option maps this ground truth into the SfM frame by the Sim(3) between the SfM and the true
+camera centres (so the ``synthetic`` landmark backend works on the video scene, and the true
+``sfm_to_metres`` factor is known).
 """
 
 from __future__ import annotations
@@ -67,6 +78,8 @@ log = logging.getLogger("hairlib.synth")
 
 FRAMES_DIR = "frames"
 MASKS_DIR = "masks"
+HAIR_MASKS_DIR = "masks_hair"
+GT_DIR = "gt"
 VIDEO_FILE = "video.mp4"
 TRUTH_FILE = "truth.npz"
 CONFIG_FILE = "config.json"
@@ -152,7 +165,8 @@ class OrbitVideo:
         root: output folder; frames_dir: the PNG frames; video_path: the mp4 (None if the
         OpenCV build cannot write mp4v); cameras: true OpenCV cameras per frame (metres);
         azimuth_deg: (N,) true azimuth per frame; blurred: indices of blurred frames;
-        head_center: (3,) metres; head_radius: metres; masks_dir: person silhouettes.
+        head_center: (3,) metres; head_radius: metres; masks_dir: person silhouettes;
+        hair_masks_dir: hair coverage (None for a folder rendered before it existed).
     """
 
     root: Path
@@ -165,6 +179,7 @@ class OrbitVideo:
     head_center: np.ndarray
     head_radius: float
     config: OrbitVideoConfig = field(default_factory=OrbitVideoConfig)
+    hair_masks_dir: Path | None = None
 
     @property
     def orbit_radius(self) -> float:
@@ -354,19 +369,37 @@ def render_orbit_video(cfg: OrbitVideoConfig, out_dir: str | Path, *, mp4: bool 
         lab = mi.load_dict(sensor_dict(cam, spp=2))
         mi.render(labels, sensor=lab, seed=s)
         ch = _channels(lab)
-        person = np.clip(_pick(ch, "alb.R") + _pick(ch, "alb.G"), 0.0, 1.0)
+        hair = np.clip(_pick(ch, "alb.R"), 0.0, 1.0)
+        person = np.clip(hair + _pick(ch, "alb.G"), 0.0, 1.0)
         write_image(out / FRAMES_DIR / f"{i:05d}.png", rgb)
         write_mask(out / MASKS_DIR / f"{i:05d}.png", person)
+        write_mask(out / HAIR_MASKS_DIR / f"{i:05d}.png", hair)
         frames.append(rgb)
         log.debug("video: frame %d/%d in %.2f s", i + 1, len(cams), time.perf_counter() - t1)
     log.info("video: %d frames %dx%d in %.1f s", len(cams), cfg.width, cfg.height, time.perf_counter() - t0)
     video_path = write_mp4(out / VIDEO_FILE, frames, cfg.fps) if mp4 else None
     (out / CONFIG_FILE).write_text(json.dumps(asdict(cfg), indent=2))
+    landmarks3d = head.landmarks(verts)
+    _write_ground_truth(out / GT_DIR, verts, faces, landmarks3d, np.zeros(head.shapedirs.shape[2]), strands)
     np.savez(out / TRUTH_FILE, K=cams[0].K, R=np.stack([c.R for c in cams]), t=np.stack([c.t for c in cams]),
              azimuth_deg=orbit_azimuths(cfg), blurred=np.asarray(blurred, np.int64), head_center=center,
-             head_radius=radius, orbit_radius=cfg.orbit_radius)
+             head_radius=radius, orbit_radius=cfg.orbit_radius, landmarks3d=landmarks3d)
     return OrbitVideo(out, out / FRAMES_DIR, video_path, out / MASKS_DIR, cams, orbit_azimuths(cfg), blurred,
-                      center, radius, cfg)
+                      center, radius, cfg, out / HAIR_MASKS_DIR)
+
+
+def _write_ground_truth(gt: Path, verts: np.ndarray, faces: np.ndarray, landmarks3d: np.ndarray, betas: np.ndarray,
+                        strands) -> None:
+    """gt/head.npz, gt/bust.obj and gt/strands.hair of the rendered subject (metres, true world frame)."""
+    from hairlib.io.meshes import write_mesh
+    from hairlib.io.strands import write_strands
+
+    gt.mkdir(parents=True, exist_ok=True)
+    np.savez(gt / "head.npz", vertices=np.asarray(verts, np.float64), landmarks3d=np.asarray(landmarks3d, np.float64),
+             betas=np.asarray(betas, np.float64))
+    write_mesh(gt / "bust.obj", verts, faces)
+    if strands.num_strands:
+        write_strands(gt / "strands.hair", strands)
 
 
 def load_orbit_video(root: str | Path) -> OrbitVideo:
@@ -380,9 +413,10 @@ def load_orbit_video(root: str | Path) -> OrbitVideo:
     z = np.load(root / TRUTH_FILE)
     cams = [Camera(K=z["K"].copy(), R=R, t=t, width=cfg.width, height=cfg.height) for R, t in zip(z["R"], z["t"])]
     mp4 = root / VIDEO_FILE
+    hair = root / HAIR_MASKS_DIR
     return OrbitVideo(root, root / FRAMES_DIR, mp4 if mp4.is_file() else None, root / MASKS_DIR, cams,
                       z["azimuth_deg"], tuple(int(i) for i in z["blurred"]), z["head_center"],
-                      float(z["head_radius"]), cfg)
+                      float(z["head_radius"]), cfg, hair if hair.is_dir() else None)
 
 
 def cached_orbit_video(cache_root: str | Path, cfg: OrbitVideoConfig | None = None) -> OrbitVideo:

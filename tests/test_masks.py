@@ -178,6 +178,9 @@ def test_learned_tiny_training_lowers_loss_and_beats_baseline(tmp_path):
     assert ev["iou_hair"].mean() > ev["baseline_all_hair_iou"].mean() + 0.1
     assert (tmp_path / "run/reports/segnet_eval.md").is_file()
     assert (tmp_path / "run/reports/astronaut_overlay.png").is_file()
+    assert "| predicted hair area |" in (tmp_path / "run/reports/astronaut.md").read_text()
+    assert set(ev["set"]) == {"plain", "portrait"} and "Target: hair IoU >= 0.9 on `plain`" in (
+        tmp_path / "run/reports/segnet_eval.md").read_text()
     # the learned backend on an image of another size: probabilities at that size
     be = M.LearnedBackend(model)
     hair, person = be.predict(np.full((50, 70, 3), 90, np.uint8), "000")
@@ -187,3 +190,86 @@ def test_learned_tiny_training_lowers_loss_and_beats_baseline(tmp_path):
     train_segnet(tmp_path / "run", profile="test", device="cpu", seed=0)
     after = M.LearnedBackend(model).model.state_dict()
     assert all(np.array_equal(before[k].numpy(), after[k].numpy()) for k in before)
+
+
+# ---------------------------------------------------------------- training synthesis (seg_data)
+def _fake_render(s=64):
+    """A grey 'render' with a hair disc over a bust blob, and its uint8 coverages."""
+    from hairlib.synth.render import BACKGROUND_RADIANCE, srgb_encode
+
+    grey = int(round(float(srgb_encode(np.array([BACKGROUND_RADIANCE]))[0])))
+    hair = _disc(s, s, 22, 32, 10)
+    bust = (_disc(s, s, 40, 32, 14) | (_disc(s, s, 62, 32, 22))) & ~hair
+    rgb = np.full((s, s, 3), grey, np.uint8)
+    rgb[hair] = (40, 25, 15)
+    rgb[bust] = (200, 150, 130)
+    return rgb, hair.astype(np.uint8) * 255, bust.astype(np.uint8) * 255
+
+
+def test_synthesize_view_portrait_framing_and_clothes_keep_labels_consistent():
+    from hairlib.preprocess.seg_data import LABEL_BUST, LABEL_HAIR, SynthConfig, synthesize_view
+
+    rgb, hair, bust = _fake_render()
+    cfg = SynthConfig(p_portrait=1.0, p_clothes=1.0, portrait_top=(0.1, 0.1), portrait_width=(0.6, 0.6))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        img, lab = synthesize_view(rgb, hair, bust, rng, 96, cfg)
+        assert img.shape == (96, 96, 3) and img.dtype == np.uint8 and lab.shape == (96, 96)
+        person = lab > 0
+        ys, xs = np.nonzero(person)
+        assert abs(ys.min() - 9.6) <= 2  # the person's top at 10 % of the height
+        hy, hx = np.nonzero(lab == LABEL_HAIR)
+        # the hair disc (diameter 21 of a 45 px wide person) scaled to 0.6 * 96 px person width
+        assert abs((hx.max() - hx.min() + 1) - 21 * 0.6 * 96 / 45) <= 3
+        assert abs(hx.mean() - 48) <= 0.12 * 96 + 2
+        # the torso runs to the bottom edge below the person and is bust, never over the hair
+        assert np.all(lab[-1, int(hx.mean()) - 1:int(hx.mean()) + 2] == LABEL_BUST)
+        assert (lab == LABEL_HAIR).sum() == pytest.approx(np.pi * 10.5 ** 2 * (0.6 * 96 / 45) ** 2, rel=0.15)
+
+
+def test_synthesize_view_whole_view_without_clothes_has_no_extra_person():
+    from hairlib.preprocess.seg_data import LABEL_HAIR, SynthConfig, synthesize_view
+
+    rgb, hair, bust = _fake_render()
+    cfg = SynthConfig(p_portrait=0.0, p_clothes=0.0, p_clothes_whole=0.0)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        _, lab = synthesize_view(rgb, hair, bust, rng, 64, cfg)
+        # zoom 0.7-1.4 at the same size: person area within that range squared
+        n0, n1 = ((hair > 127) | (bust > 127)).sum(), (lab > 0).sum()
+        assert 0.7 ** 2 * 0.8 * n0 <= n1 <= 1.4 ** 2 * 1.1 * n0
+        assert (lab == LABEL_HAIR).sum() <= 1.4 ** 2 * 1.1 * (hair > 127).sum()
+
+
+def test_backgrounds_never_use_the_astronaut():
+    from hairlib.preprocess import seg_data as D
+
+    assert "astronaut" not in D._SK_IMAGES
+    with pytest.raises(ValueError, match="astronaut.*never train"):
+        D._skimage_image("astronaut")
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        bg = D.random_background(rng, 40)
+        assert bg.shape == (40, 40, 3) and bg.dtype == np.uint8
+
+
+def test_astronaut_check_detector_and_report(tmp_path):
+    import torch
+
+    from hairlib.preprocess.segnet import SegNet, _face_and_eyes, astronaut_check
+
+    import skimage.data
+    box, eye, how = _face_and_eyes(skimage.data.astronaut())
+    assert "Haar face and eye" in how
+    assert abs(box[0] - 177) <= 10 and abs(box[1] - 66) <= 10 and 80 <= box[2] <= 110
+    assert abs(eye - 102) <= 4  # pupils at row ~102 (read off the photo)
+    torch.manual_seed(0)
+    r = astronaut_check(SegNet((4, 8)).eval(), 32, tmp_path / "astronaut_overlay.png")
+    ov = __import__("cv2").imread(str(tmp_path / "astronaut_overlay.png"))
+    assert ov.shape == (512, 3 * 512, 3)
+    for k in ("hair_fraction", "bust_fraction", "hair_share_in_head_box", "head_top_hair_cover",
+              "person_fraction_below_face"):
+        assert 0.0 <= r[k] <= 1.0
+    assert r["hair_px"] == round(r["hair_fraction"] * 512 * 512)
+    md = (tmp_path / "astronaut.md").read_text()
+    assert "astronaut_overlay.png" in md and f"{r['hair_px']} px" in md and "Reading" in md

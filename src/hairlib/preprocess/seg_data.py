@@ -5,14 +5,20 @@ hairstyle (random style, length, parting, clumping, noise), rendered by
 :func:`hairlib.synth.render.render_views` from a few random cameras (random layout, distance
 1.0-2.4x the framing distance, field of view, a jittered look-at target) with a random hair
 colour: one of the named presets of ``HAIR_COLORS`` or random (eumelanin, pheomelanin).
-The renderer's background is a constant grey; we store the RGB render and the hair / bust
-coverage masks (uint8, 255 = full pixel), and at training time
-:func:`composite_background` replaces the grey by a random background (plain colour,
-linear gradient, smoothed noise texture, or a crop of a ``skimage.data`` image; the
-astronaut photo is excluded, it is the real-photo check) using the coverage as alpha.
-The renderer's lights are fixed, so "lighting" variety comes from the image-space
-augmentation in :func:`augment` (brightness, contrast, gamma, per-channel gain), plus a
-random re-tint of the bust (skin tones and clothes-like colours).
+The renderer's background is a constant grey and its bust a bare skin-coloured mannequin
+seen from anywhere around the head, while a real photo is mostly a frontal head-and-shoulders
+portrait in clothes, in front of a room or a studio backdrop. We store the RGB render and the
+hair / bust coverage masks (uint8, 255 = full pixel) and close that gap at training time in
+:func:`synthesize_view`, working on the render and its coverages so the labels stay exact:
+portrait framing (the person box 0.45-1.05 of the image width, its top near the upper edge) or
+the whole view; a random background (plain, gradient, mottled noise, a crop of a
+``skimage.data`` photo, or a defocused crop; the astronaut photo is excluded, it is the
+real-photo check) composited through the coverage; a clothed torso (dark, saturated, light or
+striped garment with folds, badges and a collar band) from the shoulders to the bottom edge,
+under the hair and labelled bust; skin-tone and hair re-tints with strand-like streaks; and
+the image-space jitter of a camera (exposure, contrast, gamma, white balance, blur,
+resampling, noise, JPEG). The renderer's lights are fixed, so lighting variety is only this
+image-space jitter.
 
 Cache: ``<cache_dir>/subject_SSSS.npz`` with keys ``rgb`` (V, S, S, 3) uint8, ``hair``,
 ``bust`` (V, S, S) uint8 coverage and ``meta`` (JSON string); an existing file is reused, so
@@ -37,8 +43,9 @@ STYLES = ("straight", "wavy", "curly")
 LENGTHS = ("short", "medium", "long")
 PARTINGS = ("none", "center", "left", "right")
 LABEL_BACKGROUND, LABEL_BUST, LABEL_HAIR = 0, 1, 2
-_SK_IMAGES = ("coffee", "chelsea", "rocket", "camera", "coins", "brick", "grass", "gravel",
-              "hubble_deep_field", "immunohistochemistry", "moon", "page", "text", "retina", "colorwheel", "cell")
+_SK_IMAGES = ("coffee", "chelsea", "rocket", "camera", "coins", "brick", "grass", "gravel", "hubble_deep_field",
+              "immunohistochemistry", "moon", "page", "text", "retina", "colorwheel", "cell", "clock", "checkerboard",
+              "logo", "horse", "stereo_motorcycle", "binary_blobs", "shepp_logan_phantom")  # never "astronaut"
 
 
 @dataclass
@@ -188,18 +195,27 @@ def labels_from_coverage(hair: np.ndarray, bust: np.ndarray) -> np.ndarray:
 _SK_CACHE: dict[str, np.ndarray] = {}
 
 
-def _skimage_crop(rng: np.random.Generator, size: int) -> np.ndarray:
+def _skimage_image(name: str) -> np.ndarray:
+    """A ``skimage.data`` image as (H, W, 3) uint8 RGB (grey, bool, float, RGBA and tuples handled)."""
     import skimage.data
 
-    name = _SK_IMAGES[int(rng.integers(len(_SK_IMAGES)))]
+    if name == "astronaut":
+        raise ValueError("preprocess/seg_data.py: skimage.data.astronaut() is the held-out real-photo check; never train on it")
     if name not in _SK_CACHE:
-        a = np.asarray(getattr(skimage.data, name)())
+        a = getattr(skimage.data, name)()
+        a = np.asarray(a[0] if isinstance(a, tuple) else a)
         if a.dtype == bool:
             a = a.astype(np.uint8) * 255
+        elif a.dtype.kind == "f":
+            a = np.round(np.clip((a - a.min()) / max(float(a.max() - a.min()), 1e-9), 0, 1) * 255).astype(np.uint8)
         if a.ndim == 2:
             a = np.repeat(a[:, :, None], 3, axis=2)
         _SK_CACHE[name] = np.ascontiguousarray(a[:, :, :3].astype(np.uint8))
-    img = _SK_CACHE[name]
+    return _SK_CACHE[name]
+
+
+def _skimage_crop(rng: np.random.Generator, size: int) -> np.ndarray:
+    img = _skimage_image(_SK_IMAGES[int(rng.integers(len(_SK_IMAGES)))])
     h, w = img.shape[:2]
     c = int(rng.integers(max(16, min(h, w) // 4), min(h, w) + 1))
     y, x = int(rng.integers(h - c + 1)), int(rng.integers(w - c + 1))
@@ -207,9 +223,14 @@ def _skimage_crop(rng: np.random.Generator, size: int) -> np.ndarray:
     return crop if rng.random() < 0.5 else crop[:, ::-1]
 
 
+# background kinds: plain, gradient, smoothed noise (mottled studio backdrop), photo crop, blurred photo crop
+_BG_KIND_P = np.array([0.1, 0.12, 0.2, 0.38, 0.2])
+
+
 def random_background(rng: np.random.Generator, size: int) -> np.ndarray:
-    """(size, size, 3) uint8: plain colour, gradient, smoothed noise, or a skimage.data crop."""
-    kind = int(rng.integers(4))
+    """(size, size, 3) uint8: plain colour, gradient, smoothed noise, a skimage.data crop, or a
+    defocused (Gaussian-blurred) crop as behind a portrait; never the astronaut photo."""
+    kind = int(rng.choice(len(_BG_KIND_P), p=_BG_KIND_P))
     if kind == 0:
         return np.broadcast_to(rng.integers(0, 256, 3).astype(np.uint8), (size, size, 3)).copy()
     if kind == 1:
@@ -224,7 +245,10 @@ def random_background(rng: np.random.Generator, size: int) -> np.ndarray:
         n = (n - n.min()) / max(float(n.max() - n.min()), 1e-6)
         lo, hi = np.sort(rng.uniform(0, 255, (2, 3)), axis=0)
         return (lo + n * (hi - lo)).astype(np.uint8)
-    return _skimage_crop(rng, size)
+    crop = _skimage_crop(rng, size)
+    if kind == 4:
+        crop = cv2.GaussianBlur(crop, (0, 0), float(rng.uniform(1.0, size / 24 + 1.0)))
+    return crop
 
 
 def composite_background(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, background: np.ndarray) -> np.ndarray:
@@ -237,31 +261,201 @@ def composite_background(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, ba
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
-def augment(rgb: np.ndarray, label: np.ndarray, rng: np.random.Generator, out_size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Training augmentation of one composited view, returning (out_size, out_size) arrays.
+@dataclass
+class SynthConfig:
+    """Probabilities and ranges of :func:`synthesize_view` (fractions of the output size unless said).
 
-    Scale / crop (zoom 0.7-1.4 with a random shift, background-filled by reflection),
-    horizontal flip, bust re-tint (p 0.5), brightness / contrast / gamma / per-channel gain
-    jitter, Gaussian blur (p 0.3) and Gaussian noise (p 0.5).
+    Attributes:
+        p_portrait: head-and-shoulders framing (person box width ``portrait_width`` of the
+            image, its top at ``portrait_top``); otherwise the whole render zoomed 0.7-1.4.
+        p_clothes: a clothed torso from the shoulders to the bottom edge (bust class), in
+            portrait framing; ``p_clothes_whole`` in whole-view framing (the small, often
+            rear-view mannequin rarely looks like a clothed portrait).
+        p_skin, p_hair_tint, p_hair_streaks: re-tint of skin, hair; per-strand-like streaks.
+        p_blur, p_resample, p_noise, p_jpeg: Gaussian blur, down-up resampling, sensor noise,
+            JPEG re-encoding at quality ``jpeg_quality``.
     """
-    s = rgb.shape[0]
-    zoom = float(rng.uniform(0.7, 1.4))
-    shift = rng.uniform(-0.15, 0.15, 2) * s
-    M = np.array([[zoom, 0, (1 - zoom) * s / 2 + shift[0]], [0, zoom, (1 - zoom) * s / 2 + shift[1]]], np.float32)
-    M *= out_size / s
-    img = cv2.warpAffine(rgb, M, (out_size, out_size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    lab = cv2.warpAffine(label, M, (out_size, out_size), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REFLECT)
+
+    p_portrait: float = 0.6
+    portrait_width: tuple[float, float] = (0.45, 1.05)
+    portrait_top: tuple[float, float] = (0.0, 0.22)
+    p_clothes: float = 0.75
+    p_clothes_whole: float = 0.2
+    p_skin: float = 0.7
+    p_hair_tint: float = 0.5
+    p_hair_streaks: float = 0.5
+    p_blur: float = 0.3
+    p_resample: float = 0.2
+    p_noise: float = 0.5
+    p_jpeg: float = 0.4
+    jpeg_quality: tuple[int, int] = (25, 90)
+
+
+def _frame_matrix(cov: np.ndarray, rng: np.random.Generator, out_size: int, cfg: SynthConfig) -> tuple[np.ndarray, bool]:
+    """2x3 affine map render pixels -> output pixels (isotropic zoom + shift), and whether portrait."""
+    s = cov.shape[0]
+    ys, xs = np.nonzero(cov >= 128)
+    portrait = rng.random() < cfg.p_portrait and len(xs) >= 20
+    if portrait:
+        x0, x1 = np.percentile(xs, [1, 99])
+        zoom = min(float(rng.uniform(*cfg.portrait_width)) * out_size / max(float(x1 - x0 + 1), 1.0), 4.0 * out_size / s)
+        tx = out_size * (0.5 + float(rng.uniform(-0.12, 0.12))) - zoom * 0.5 * (x0 + x1)
+        ty = float(rng.uniform(*cfg.portrait_top)) * out_size - zoom * float(ys.min())
+    else:
+        zoom = float(rng.uniform(0.7, 1.4)) * out_size / s
+        shift = rng.uniform(-0.15, 0.15, 2) * out_size
+        tx, ty = out_size / 2 - zoom * s / 2 + shift[0], out_size / 2 - zoom * s / 2 + shift[1]
+    return np.array([[zoom, 0, tx], [0, zoom, ty]], np.float32), bool(portrait)
+
+
+def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], sigma_x: float, sigma_y: float) -> np.ndarray:
+    """Zero-mean, unit-range (about [-1, 1]) blurred noise of (H, W)."""
+    n = cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), sigmaX=max(sigma_x, 0.3), sigmaY=max(sigma_y, 0.3))
+    n -= n.mean()
+    return n / max(float(np.abs(n).max()), 1e-6)
+
+
+def _cloth_texture(rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, n, 3) float32 sRGB in [0, 1]: a garment colour (dark, saturated, light or a photo
+    stripes) with fold shading, optional badges and a collar band (band drawn by the caller)."""
+    kind = rng.choice(4, p=[0.3, 0.35, 0.15, 0.2])  # dark, saturated, light, two-colour stripes
+    if kind == 0:  # black, navy, charcoal
+        base = np.clip(rng.uniform(0.02, 0.2) + rng.normal(0, 0.03, 3), 0, 1)
+    elif kind == 1:  # saturated colour
+        hsv = np.uint8([[[rng.integers(0, 180), rng.integers(120, 256), rng.integers(90, 256)]]])
+        base = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0] / 255.0
+    elif kind == 2:  # white / grey / beige
+        base = np.clip(rng.uniform(0.6, 0.95) + rng.normal(0, 0.04, 3), 0, 1)
+    if kind == 3:  # stripes / checks of two garment colours (not a photo crop: that reads as background)
+        a, b = rng.uniform(0, 1, (2, 3)).astype(np.float32)
+        period, ang = float(rng.uniform(3, n / 6)), float(rng.uniform(0, math.pi))
+        yy, xx = np.mgrid[0:n, 0:n].astype(np.float32)
+        t = np.sin((xx * math.cos(ang) + yy * math.sin(ang)) * 2 * math.pi / period) > 0
+        if rng.random() < 0.3:
+            t ^= np.sin((-xx * math.sin(ang) + yy * math.cos(ang)) * 2 * math.pi / period) > 0
+        tex = np.where(t[..., None], a, b).astype(np.float32)
+    else:
+        tex = np.broadcast_to(base.astype(np.float32), (n, n, 3)).copy()
+    fold = _smooth_noise(rng, (n, n), n * rng.uniform(0.03, 0.15), n * rng.uniform(0.03, 0.15))
+    tex *= (1.0 + float(rng.uniform(0.1, 0.4)) * fold)[..., None]
+    for _ in range(int(rng.integers(0, 4))):  # badges, logos, pockets
+        colour = rng.uniform(0, 1, 3).tolist()
+        px, py = (int(v) for v in rng.integers(0, n, 2))
+        r = int(rng.uniform(0.03, 0.12) * n) + 1
+        if rng.random() < 0.5:
+            cv2.circle(tex, (px, py), r, colour, -1)
+        else:
+            cv2.rectangle(tex, (px, py), (px + 2 * r, py + r), colour, -1)
+    return np.clip(tex, 0, 1)
+
+
+def _clothes(person: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Soft (H, W) float32 alpha of a torso below the person's shoulders down to the bottom edge.
+
+    ``person``: (H, W) float coverage in [0, 1]. Top line at 40-80 % of the person's
+    height (a high collar at the neck to a low shoulder line), half-width growing (sqrt profile
+    = rounded shoulders) from 0.15-0.5 to 0.55-1.3 of the person's width, an optional neckline
+    ellipse left open.
+    """
+    h, w = person.shape
+    ys, xs = np.nonzero(person >= 0.5)
+    if len(ys) < 20:
+        return np.zeros((h, w), np.float32)
+    top, bot = float(ys.min()), float(ys.max())
+    ph = bot - top + 1
+    x0, x1 = np.percentile(xs, [2, 98])
+    pw, cx = float(x1 - x0 + 1), 0.5 * float(x0 + x1)
+    y_t = top + float(rng.uniform(0.4, 0.8)) * ph
+    w0, w1 = float(rng.uniform(0.15, 0.5)) * pw, float(rng.uniform(0.55, 1.3)) * pw
+    hs = float(rng.uniform(0.1, 0.4)) * ph
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    hw = w0 + (w1 - w0) * np.sqrt(np.clip((yy - y_t) / hs, 0, 1))
+    m = (yy >= y_t) & (np.abs(xx - cx) <= hw)
+    if rng.random() < 0.6:
+        rx, ry = float(rng.uniform(0.08, 0.25)) * pw, float(rng.uniform(0.05, 0.3)) * ph
+        m &= ((xx - cx) / rx) ** 2 + ((yy - y_t) / ry) ** 2 > 1.0
+    return cv2.GaussianBlur(m.astype(np.float32), (0, 0), 0.7)
+
+
+def synthesize_view(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, rng: np.random.Generator, out_size: int,
+                    cfg: SynthConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One training example from a cached render: (out_size, out_size, 3) uint8 RGB and class map.
+
+    Args:
+        rgb: (S, S, 3) uint8 render on the renderer's grey background.
+        hair, bust: (S, S) uint8 coverages (255 = full pixel), from the render's label pass.
+        rng: the sampling generator. out_size: output width = height, pixels.
+        cfg: probabilities and ranges (:class:`SynthConfig`).
+    Returns:
+        image and (out_size, out_size) uint8 labels (0 background, 1 bust, 2 hair).
+
+    Steps, all done on the render and its coverages so labels stay exact: framing (portrait or
+    whole view) applied to RGB and coverages with an empty border (no mirrored copies);
+    random background composited through the coverage; a clothed torso drawn over the bust but
+    under the hair (hair coverage keeps the hair in front), labelled bust; skin re-tint (skin
+    tones or arbitrary), hair re-tint (darker / warmer / ashier) and strand-aligned streaks;
+    horizontal flip; exposure, contrast, gamma, white balance; blur, resampling, noise, JPEG.
+    """
+    from hairlib.synth.render import BACKGROUND_RADIANCE, srgb_encode
+
+    cfg = cfg or SynthConfig()
+    n = int(out_size)
+    grey = float(srgb_encode(np.array([BACKGROUND_RADIANCE]))[0])
+    cov = hair.astype(np.int32) + bust.astype(np.int32)
+    M, portrait = _frame_matrix(cov, rng, n, cfg)
+    warp = lambda a, v: cv2.warpAffine(a, M, (n, n), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,  # noqa: E731
+                                       borderValue=v)
+    img = warp(rgb, (grey, grey, grey))
+    ah = warp(hair.astype(np.float32) / 255.0, 0.0)
+    ab = warp(bust.astype(np.float32) / 255.0, 0.0)
+    person = np.clip(ah + ab, 0, 1)
+    img = composite_background(img, np.round(ah * 255).astype(np.uint8), np.round(ab * 255).astype(np.uint8),
+                               random_background(rng, n)).astype(np.float32) / 255.0
+    skin = ab * (1.0 - ah)
+    if rng.random() < cfg.p_skin:  # skin tones (brightness + warmth) or arbitrary paint
+        if rng.random() < 0.7:
+            tint = float(rng.uniform(0.3, 1.3)) * np.array([1.0, rng.uniform(0.8, 1.02), rng.uniform(0.65, 1.02)])
+        else:
+            tint = rng.uniform(0.2, 1.6, 3)
+        img *= 1.0 + skin[..., None] * (tint.astype(np.float32) - 1.0)
+    cloth = np.zeros((n, n), np.float32)
+    if rng.random() < (cfg.p_clothes if portrait else cfg.p_clothes_whole):
+        cloth = _clothes(person, rng)
+        tex = _cloth_texture(rng, n)
+        if rng.random() < 0.4:  # collar band along the garment's upper edge
+            k = int(rng.integers(2, max(3, n // 12)))
+            m = cloth > 0.5
+            above = np.zeros_like(m)
+            above[k:] = m[:-k]
+            tex[m & ~above] = rng.uniform(0, 1, 3).astype(np.float32)
+        w = (cloth * (1.0 - ah))[..., None]
+        img = img * (1.0 - w) + tex * w
+    if rng.random() < cfg.p_hair_tint:
+        g = float(rng.uniform(0.3, 1.8)) * np.array([1.0, rng.uniform(0.8, 1.1), rng.uniform(0.6, 1.15)])
+        img *= 1.0 + ah[..., None] * (g.astype(np.float32) - 1.0)
+    if rng.random() < cfg.p_hair_streaks:
+        st = _smooth_noise(rng, (n, n), rng.uniform(0.3, 1.0), rng.uniform(2.0, 8.0))
+        img *= (1.0 + float(rng.uniform(0.1, 0.5)) * st * ah)[..., None]
+    lab = np.where(ah >= 0.5, LABEL_HAIR,
+                   np.where((person >= 0.5) | (cloth >= 0.5), LABEL_BUST, LABEL_BACKGROUND)).astype(np.uint8)
     if rng.random() < 0.5:
         img, lab = img[:, ::-1], lab[:, ::-1]
-    x = img.astype(np.float32) / 255.0
-    if rng.random() < 0.5:  # skin tone / clothes: re-tint the bust pixels
-        tint = rng.uniform(0.2, 1.6, 3).astype(np.float32)
-        x = np.where((lab == LABEL_BUST)[..., None], np.clip(x * tint, 0, 1), x)
-    x = np.clip(x * rng.uniform(0.6, 1.4, 3).astype(np.float32) * rng.uniform(0.6, 1.5), 0, 1)
+    x = np.clip(img, 0, 1)
+    x = np.clip(x * rng.uniform(0.75, 1.25, 3).astype(np.float32) * rng.uniform(0.6, 1.5), 0, 1)
     m = x.mean()
     x = np.clip((x - m) * rng.uniform(0.7, 1.3) + m, 0, 1) ** rng.uniform(0.7, 1.4)
-    if rng.random() < 0.3:
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if rng.random() < cfg.p_blur:
         x = cv2.GaussianBlur(x, (0, 0), float(rng.uniform(0.3, 1.2)))
-    if rng.random() < 0.5:
+    if rng.random() < cfg.p_resample:
+        f = float(rng.uniform(0.4, 0.8))
+        small = cv2.resize(x, (max(8, round(n * f)),) * 2, interpolation=cv2.INTER_AREA)
+        x = cv2.resize(small, (n, n), interpolation=cv2.INTER_LINEAR)
+    if rng.random() < cfg.p_noise:
         x = x + rng.normal(0, rng.uniform(0.005, 0.04), x.shape).astype(np.float32)
-    return np.clip(x * 255.0, 0, 255).astype(np.uint8), np.ascontiguousarray(lab)
+    out = np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    if rng.random() < cfg.p_jpeg:
+        q = int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1))
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, q])
+        out = cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB) if ok else out
+    return np.ascontiguousarray(out), np.ascontiguousarray(lab)

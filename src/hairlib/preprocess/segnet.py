@@ -7,8 +7,15 @@ scaled to [0, 1] and normalised by ``(x - 0.5) / 0.25``. Architecture: 4 levels 
 with skip concatenation, a 1x1 conv head (CPU-friendly: 0.23 M parameters at 16-32-48-64).
 
 Training (:func:`train_segnet`): data from :mod:`hairlib.preprocess.seg_data` cached in
-``<out>/data``; the last ``held_out_subjects`` subjects are never trained on and give the
-IoU report ``<out>/reports/segnet_eval.{csv,md}``; Adam with cosine decay; loss =
+``<out>/data``, each example made by :func:`~hairlib.preprocess.seg_data.synthesize_view`
+(portrait framing, backgrounds, clothes, re-tints, camera jitter); the last
+``held_out_subjects`` subjects are never trained on and give the IoU report
+``<out>/reports/segnet_eval.{csv,md}`` on two sets: ``plain`` (the render composited on a
+random background, nothing else: the protocol of the 0.9 hair-IoU target) and ``portrait``
+(the full training synthesis with a fixed seed). The real-photo check
+(:func:`astronaut_check`) runs the backend on ``skimage.data.astronaut()``, which no
+training example is drawn from, and writes ``astronaut_overlay.png`` and ``astronaut.md``.
+Adam with one-cycle decay; loss =
 cross-entropy + soft Dice of the hair class; checkpoints, resume, divergence guard and loss
 curves from :mod:`hairlib.prior.training` (``<out>/checkpoints``, ``<out>/curve.{csv,png}``).
 The final model is ``<out>/segnet.pt`` (state dict + architecture + profile).
@@ -27,10 +34,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from hairlib.preprocess.masks import overlay
-from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, augment, composite_background,
+from hairlib.preprocess.masks import overlay, postprocess_masks
+from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, composite_background,
                                          generate_seg_dataset, labels_from_coverage, load_seg_arrays,
-                                         random_background)
+                                         random_background, synthesize_view)
 
 log = logging.getLogger("hairlib.masks")
 
@@ -41,7 +48,7 @@ SEGNET_PROFILES: dict[str, dict] = {
              "lr": 4e-3, "ckpt_every": 30},
     "preview": {"data": dict(num_subjects=30, views_per_subject=6, size=128, num_strands=2000, num_points=32, spp=8,
                              mask_spp=4),
-                "held_out_subjects": 4, "input_size": 96, "channels": (16, 32, 48, 64), "steps": 1400, "batch": 8,
+                "held_out_subjects": 4, "input_size": 96, "channels": (16, 32, 48, 64), "steps": 2000, "batch": 8,
                 "lr": 3e-3, "ckpt_every": 100},
     "paper": {"data": dict(num_subjects=240, views_per_subject=8, size=192, num_strands=3000, num_points=48, spp=16,
                            mask_spp=8),
@@ -145,55 +152,184 @@ def _loss(logits: torch.Tensor, labels: torch.Tensor) -> tuple[torch.Tensor, dic
     return total, {"total": float(total.detach()), "ce": float(ce.detach()), "dice_hair": float(dice.detach())}
 
 
-def held_out_set(rgb, hair, bust, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Held-out views composited on fixed-seed random backgrounds (no other augmentation)."""
-    rng = np.random.default_rng([seed, 7])
-    imgs = np.stack([composite_background(rgb[i], hair[i], bust[i], random_background(rng, rgb.shape[1]))
-                     for i in range(len(rgb))])
-    return imgs, labels_from_coverage(hair, bust)
+def held_out_set(rgb, hair, bust, seed: int, kind: str = "plain", out_size: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Held-out views with fixed-seed randomness: ``plain`` = composited on a random background
+    at render size, nothing else; ``portrait`` = :func:`synthesize_view` at ``out_size``."""
+    if kind == "plain":
+        rng = np.random.default_rng([seed, 7])
+        imgs = np.stack([composite_background(rgb[i], hair[i], bust[i], random_background(rng, rgb.shape[1]))
+                         for i in range(len(rgb))])
+        return imgs, labels_from_coverage(hair, bust)
+    if kind == "portrait":
+        rng = np.random.default_rng([seed, 8])
+        pairs = [synthesize_view(rgb[i], hair[i], bust[i], rng, int(out_size or rgb.shape[1])) for i in range(len(rgb))]
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+    raise ValueError(f"preprocess/segnet.py held_out_set: kind must be 'plain' or 'portrait', got {kind!r}")
 
 
-def evaluate(model: SegNet, images: np.ndarray, labels: np.ndarray, input_size: int, device="cpu") -> list[dict]:
+def evaluate(model: SegNet, images: np.ndarray, labels: np.ndarray, input_size: int, device="cpu",
+             set_name: str = "plain") -> list[dict]:
     """Per-view IoU of hair, bust and person (hair + bust) plus the trivial all-hair baseline."""
     rows = []
     for i, (img, lab) in enumerate(zip(images, labels)):
         cls = predict_probs(model, img, input_size, device).argmax(0)
         th = lab == LABEL_HAIR
-        rows.append({"view": i, "iou_hair": iou(cls == LABEL_HAIR, th), "iou_bust": iou(cls == LABEL_BUST, lab == LABEL_BUST),
+        rows.append({"set": set_name, "view": i, "iou_hair": iou(cls == LABEL_HAIR, th), "iou_bust": iou(cls == LABEL_BUST, lab == LABEL_BUST),
                      "iou_person": iou(cls > 0, lab > 0), "baseline_all_hair_iou": iou(np.ones_like(th), th),
                      "hair_fraction": float(th.mean())})
     return rows
 
 
+_METRICS = ("iou_hair", "iou_bust", "iou_person", "baseline_all_hair_iou")
+
+
 def _write_eval(rep: Path, rows: list[dict], info: dict) -> dict:
+    """Write ``segnet_eval.{csv,md}``; returns the means of the ``plain`` set (the target's protocol)
+    plus ``portrait_<metric>`` means."""
     import pandas as pd
 
     rep.mkdir(parents=True, exist_ok=True)
     df = pd.DataFrame(rows)
     df.to_csv(rep / "segnet_eval.csv", index=False)
-    mean = {k: float(df[k].mean()) for k in ("iou_hair", "iou_bust", "iou_person", "baseline_all_hair_iou")}
     lines = ["# Segnet evaluation on held-out synthetic renders", "",
-             f"profile `{info['profile']}`, {len(df)} held-out views of {info['held_out_subjects']} subjects never "
-             f"trained on, random backgrounds; {info['steps']} steps, train wall {info['train_wall_s']:.0f} s, "
-             f"CPU {info['train_cpu_s']:.0f} s ({info['device']}, {torch.get_num_threads()} threads).", "",
-             "| metric | mean | min |", "|---|---|---|"]
-    lines += [f"| {k} | {mean[k]:.3f} | {float(df[k].min()):.3f} |" for k in mean]
-    lines += ["", f"Target: hair IoU >= 0.9 -> {'met' if mean['iou_hair'] >= 0.9 else 'NOT met'}."]
+             f"profile `{info['profile']}`, {info['held_out_subjects']} held-out subjects never trained on; "
+             f"{info['steps']} steps, train wall {info['train_wall_s']:.0f} s, CPU {info['train_cpu_s']:.0f} s "
+             f"({info['device']}, {torch.get_num_threads()} threads, 1-min load average at the end "
+             f"{info.get('load_avg_1min', float('nan')):.1f}).", "",
+             "* `plain`: each held-out view composited on a random background, no other change "
+             "(the protocol of the hair-IoU >= 0.9 target);",
+             "* `portrait`: the same views through the full training synthesis (portrait framing, clothes, "
+             "re-tints, camera jitter) with a fixed seed.", "",
+             "| set | views | metric | mean | min |", "|---|---|---|---|---|"]
+    out: dict = {}
+    for name, g in df.groupby("set", sort=False):
+        for k in _METRICS:
+            lines.append(f"| {name} | {len(g)} | {k} | {float(g[k].mean()):.3f} | {float(g[k].min()):.3f} |")
+            out[k if name == "plain" else f"{name}_{k}"] = float(g[k].mean())
+    lines += ["", f"Target: hair IoU >= 0.9 on `plain` -> {'met' if out['iou_hair'] >= 0.9 else 'NOT met'} "
+              f"({out['iou_hair']:.3f})."]
     (rep / "segnet_eval.md").write_text("\n".join(lines) + "\n")
-    return mean
+    return out
+
+
+# skimage.data.astronaut() (512 x 512): rows read off the photo by eye once, used only when
+# OpenCV's Haar cascades (shipped in the opencv wheel) find no face / eyes. The detector gives
+# face box (177, 66, 95, 95) and eye centres at rows 101 and 103.5 on this photo.
+ASTRONAUT_EYE_ROW = 102  # pixel row through both pupils
+ASTRONAUT_FACE_BOX = (177, 66, 95, 95)  # x, y, w, h: brows to chin
+
+
+def _face_and_eyes(img: np.ndarray) -> tuple[tuple[int, int, int, int], int, str]:
+    """Face box (x, y, w, h) and eye row of the largest frontal face (OpenCV Haar cascades)."""
+    import os
+
+    grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    root = getattr(getattr(cv2, "data", None), "haarcascades", "")
+    face = cv2.CascadeClassifier(os.path.join(root, "haarcascade_frontalface_default.xml"))
+    eyes = cv2.CascadeClassifier(os.path.join(root, "haarcascade_eye.xml"))
+    if face.empty() or eyes.empty():
+        return ASTRONAUT_FACE_BOX, ASTRONAUT_EYE_ROW, "constants (no Haar cascade files)"
+    f = face.detectMultiScale(grey, 1.1, 5)
+    if len(f) == 0:
+        return ASTRONAUT_FACE_BOX, ASTRONAUT_EYE_ROW, "constants (no face detected)"
+    x, y, w, h = (int(v) for v in max(f, key=lambda r: r[2] * r[3]))
+    e = eyes.detectMultiScale(grey[y:y + h, x:x + w], 1.1, 5)
+    e = [r for r in e if r[1] + r[3] / 2 < 0.6 * h]  # eyes sit in the upper part of the face box
+    if len(e) == 0:
+        return (x, y, w, h), ASTRONAUT_EYE_ROW, "Haar face box, eye row constant (no eyes detected)"
+    return (x, y, w, h), int(round(y + float(np.mean([r[1] + r[3] / 2 for r in e])))), "Haar face and eye cascades"
 
 
 def astronaut_check(model: SegNet, input_size: int, out_png: Path, device="cpu") -> dict:
-    """Run on ``skimage.data.astronaut()``; writes [photo | overlay] side by side; returns class fractions."""
+    """The learned backend (network + :func:`postprocess_masks`) on ``skimage.data.astronaut()``.
+
+    Writes ``out_png`` = [photo | overlay: hair red, bust green, head box and eye row yellow |
+    hair probability] and ``astronaut.md`` beside it. No hair labels are used: the numbers
+    come from the predicted masks and a face detector (OpenCV Haar cascades): the head box is
+    the face box widened by half its width on each side and raised by 0.7 of its height (it
+    holds this short hair style: by eye her hair spans rows ~15-140, columns ~150-300).
+    Reported: hair and bust area; share of the predicted hair inside the head box (the rest
+    is certainly wrong for this photo) and above the eye row inside it (top of the head);
+    ``head_top_hair_cover``: the fraction of the head box above the eye row and outside the
+    face box predicted hair (by eye about half of that region is her hair, the rest backdrop,
+    so about 0.5 is what a correct mask gives); share of the image below the face box
+    predicted person (the spacesuit and helmet fill most of it).
+    """
     import skimage.data
 
     from hairlib.io.images import write_image
 
     img = skimage.data.astronaut()
-    cls = predict_probs(model, img, input_size, device).argmax(0)
-    ov = overlay(img, (cls == LABEL_HAIR).astype(np.float32), (cls == LABEL_BUST).astype(np.float32))
-    write_image(out_png, np.concatenate([img, ov], 1))
-    return {"hair_fraction": float((cls == LABEL_HAIR).mean()), "bust_fraction": float((cls == LABEL_BUST).mean())}
+    H, W = img.shape[:2]
+    p = predict_probs(model, img, input_size, device)
+    m = postprocess_masks(p[LABEL_HAIR], p[LABEL_BUST] + p[LABEL_HAIR])
+    hair, bust = m.hair, m.bust
+    (fx, fy, fw, fh), eye, how = _face_and_eyes(img)
+    hx0, hx1 = max(0, int(fx - 0.5 * fw)), min(W, int(fx + 1.5 * fw))
+    hy0, hy1 = max(0, int(fy - 0.7 * fh)), min(H, fy + fh)
+    head = np.zeros((H, W), bool)
+    head[hy0:hy1, hx0:hx1] = True
+    top = head.copy()
+    top[eye:] = False
+    top[fy:fy + fh, fx:fx + fw] = False
+    ov = overlay(img, hair.astype(np.float32), bust.astype(np.float32))
+    cv2.rectangle(ov, (hx0, hy0), (hx1 - 1, hy1 - 1), (255, 255, 0), 1)
+    ov[eye, hx0:hx1:4] = (255, 255, 0)
+    prob = np.repeat(np.round(p[LABEL_HAIR] * 255).astype(np.uint8)[..., None], 3, 2)
+    write_image(out_png, np.concatenate([img, ov, prob], 1))
+    n_hair = int(hair.sum())
+    share = lambda region: float((hair & region).sum() / n_hair) if n_hair else 0.0  # noqa: E731
+    res = {"image": "skimage.data.astronaut()", "size": [H, W], "input_size": int(input_size), "detector": how,
+           "face_box_xywh": [fx, fy, fw, fh], "eye_row": eye, "head_box_xyxy": [hx0, hy0, hx1, hy1],
+           "hair_px": n_hair, "hair_fraction": float(hair.mean()), "bust_fraction": float(bust.mean()),
+           "hair_share_in_head_box": share(head), "hair_share_above_eyes_in_head_box": share(top),
+           "head_top_hair_cover": float((hair & top).sum() / max(int(top.sum()), 1)),
+           "person_fraction_below_face": float((hair | bust)[hy1:].mean()) if hy1 < H else 0.0,
+           "face_box_predicted_hair": float(hair[fy:fy + fh, fx:fx + fw].mean())}
+    (Path(out_png).parent / "astronaut.md").write_text(_astronaut_md(res, Path(out_png).name))
+    return res
+
+
+def _describe(r: dict) -> str:
+    """Plain-words reading of the astronaut numbers (thresholds stated in the sentences)."""
+    out = []
+    if r["hair_px"] < 1200:
+        out.append("The network finds almost no hair (under 1,200 px; her hair is roughly 10-15k px).")
+    cover = r["head_top_hair_cover"]
+    out.append(f"It labels {100 * cover:.0f} % of the top-of-head region hair, where about 50 % is right by eye "
+               + ("(most of the hair above the eyes is found)." if cover >= 0.35 else "(much of that hair is missed)."))
+    wrong = 1.0 - r["hair_share_in_head_box"]
+    out.append(f"{100 * wrong:.0f} % of the predicted hair lies outside the head box, i.e. is false "
+               + ("(few false positives)." if wrong < 0.2 else "(many false positives elsewhere in the photo)."))
+    out.append(f"Hair predicted on the face: {100 * r['face_box_predicted_hair']:.0f} % of the face box. "
+               f"Person (hair or bust) below the face: {100 * r['person_fraction_below_face']:.0f} % of that part "
+               "of the image (the suit, collar ring and helmet fill roughly 70-85 % of it).")
+    return " ".join(out)
+
+
+def _astronaut_md(r: dict, png: str) -> str:
+    return "\n".join([
+        "# Learned masks on a real photo: `skimage.data.astronaut()`", "",
+        f"![photo, masks, hair probability]({png})", "",
+        "Left: the photo. Middle: the learned backend's masks after post-processing (hair red, bust green); "
+        "yellow: the head box and the eye row from the face detector. Right: the network's hair probability.", "",
+        "The photo is never trained on (training: our synthetic renders composited on `skimage.data` "
+        "images other than this one). It has no labels here, so the numbers use none: the head box is "
+        f"the detected face box ({r['detector']}) widened by half its width each side and raised by 0.7 of "
+        "its height; by eye her short hair lies inside it.", "",
+        "| quantity | value |", "|---|---|",
+        f"| predicted hair area | {r['hair_px']} px = {100 * r['hair_fraction']:.1f} % of the image "
+        "(her hair, by eye: roughly 10-15k px, 4-6 %) |",
+        f"| predicted bust area | {100 * r['bust_fraction']:.1f} % of the image |",
+        f"| share of predicted hair inside the head box | {100 * r['hair_share_in_head_box']:.1f} % |",
+        f"| share of predicted hair above the eye row (row {r['eye_row']}) inside the head box | "
+        f"{100 * r['hair_share_above_eyes_in_head_box']:.1f} % |",
+        f"| top-of-head region (head box above the eyes, outside the face box) predicted hair | "
+        f"{100 * r['head_top_hair_cover']:.1f} % (by eye about half of this region is her hair, the rest backdrop: "
+        "~50 % is what a correct mask gives) |",
+        f"| face box predicted hair | {100 * r['face_box_predicted_hair']:.1f} % |",
+        f"| image below the face box predicted person | {100 * r['person_fraction_below_face']:.1f} % |", "",
+        "**Reading (generated from the numbers):** " + _describe(r), ""])
 
 
 def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str = "auto", seed: int = 0,
@@ -228,7 +364,6 @@ def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str =
     if not 0 < n_hold < len(paths):
         raise ValueError(f"preprocess/segnet.py: profile {profile!r} needs 0 < held_out_subjects < num_subjects")
     rgb, hair, bust = load_seg_arrays(paths[:-n_hold])
-    labels = labels_from_coverage(hair, bust)
     data_s = time.perf_counter() - t0
 
     torch.manual_seed(seed)
@@ -252,8 +387,7 @@ def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str =
         idx = rng.integers(len(rgb), size=bs)
         xs, ys = [], []
         for i in idx:
-            img = composite_background(rgb[i], hair[i], bust[i], random_background(rng, rgb.shape[1]))
-            x, y = augment(img, labels[i], rng, size)
+            x, y = synthesize_view(rgb[i], hair[i], bust[i], rng, size)
             xs.append(x)
             ys.append(y)
         x = to_tensor(np.stack(xs)).to(dev)
@@ -280,10 +414,15 @@ def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str =
     atomic_torch_save({"model": model.state_dict(), "channels": list(prof["channels"]), "input_size": size,
                        "profile": profile, "seed": seed, "steps": n_steps}, final)
     hr, hh, hb = load_seg_arrays(paths[-n_hold:])
-    imgs, labs = held_out_set(hr, hh, hb, seed)
+    import os
+
     info = {"profile": profile, "held_out_subjects": n_hold, "steps": n_steps, "train_wall_s": train_wall,
-            "train_cpu_s": train_cpu, "device": str(dev)}
-    mean = _write_eval(out / "reports", evaluate(model, imgs, labs, size, dev), info)
+            "train_cpu_s": train_cpu, "device": str(dev), "load_avg_1min": os.getloadavg()[0]}
+    rows = []
+    for kind in ("plain", "portrait"):
+        imgs, labs = held_out_set(hr, hh, hb, seed, kind, size)
+        rows += evaluate(model, imgs, labs, size, dev, kind)
+    mean = _write_eval(out / "reports", rows, info)
     astro = astronaut_check(model, size, out / "reports" / "astronaut_overlay.png", dev)
     summary = {**info, **mean, "astronaut": astro, "data_s": data_s, "resumed_from_step": start,
                "total_wall_s": time.perf_counter() - t0, "total_cpu_s": time.process_time() - c0,

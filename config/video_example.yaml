@@ -2,8 +2,10 @@
 # "phone video" (hairlib.synth.video: textured bust and backdrop, 4 motion-blurred frames,
 # varying orbit speed) with ground truth, then frames -> colmap -> masks -> landmarks -> head.
 #
-#   .venv/bin/snakemake --cores 2 --configfile config/video_example.yaml \
-#       results/synth_video/head results/synth_video/masks
+#   .venv/bin/snakemake --cores 2 results/synth_video/head results/synth_video/masks \
+#       --configfile config/video_example.yaml
+#
+# (targets go before --configfile: it takes every word after it as a config file)
 #
 # (the default target `all` also trains the hair prior: minutes more). Outputs: the scene in SfM
 # units (results/synth_video/scene, scene.json "scene_units": "sfm"), and the factor to metres in

@@ -14,7 +14,7 @@ from hairlib.preprocess import orientation as O
 from hairlib.preprocess.orientation import (
     VAR_UNIFORM, OrientationConfig, OrientationMap, angle_to_direction, compute_orientation_dir,
     direction_to_angle, gabor_bank, load_orientation, orientation_map, orientation_preview,
-    preprocess_grey, save_orientation, undirected_angle_error,
+    preprocess_grey, save_orientation, strand_orientation_gt, undirected_angle_error,
 )
 
 
@@ -219,60 +219,90 @@ def test_compute_orientation_dir(tmp_path: Path):
         compute_orientation_dir(tmp_path / "nowhere", out)
 
 
-def _gt_angle_map(strands, cam, depth: np.ndarray, tol: float = 0.004) -> np.ndarray:
-    """(H, W) angle of the nearest visible GT segment per pixel (NaN where none): segment
-    midpoints projected with Camera.project, kept when within ``tol`` metres of gt depth."""
-    pts = strands.points.astype(np.float64)
-    ok = np.ones(len(pts) - 1, bool)
-    ok[np.cumsum(strands.counts)[:-1] - 1] = False  # no segment across two strands
-    p0, p1 = pts[:-1][ok], pts[1:][ok]
-    (uv0, _), (uv1, _) = cam.project(p0), cam.project(p1)
-    d = uv1 - uv0
-    keep = np.hypot(d[:, 0], d[:, 1]) > 1e-6
-    uv, z = cam.project(0.5 * (p0[keep] + p1[keep]))
-    ang = direction_to_angle(d[keep])
-    H, W = depth.shape
-    col, row = np.round(uv[:, 0]).astype(np.int64), np.round(uv[:, 1]).astype(np.int64)
-    inside = (z > 0) & (col >= 0) & (col < W) & (row >= 0) & (row < H)
-    col, row, z, ang = col[inside], row[inside], z[inside], ang[inside]
-    vis = np.abs(z - depth[row, col]) < tol
-    pix, z, ang = (row * W + col)[vis], z[vis], ang[vis]
-    order = np.lexsort((z, pix))
-    pix, ang = pix[order], ang[order]
-    first = np.r_[True, pix[1:] != pix[:-1]]
-    out = np.full(H * W, np.nan)
-    out[pix[first]] = ang[first]
-    return out.reshape(H, W)
+def _front_plane_camera(w: int = 80, h: int = 64):
+    """Camera on +z at 0.5 m looking at the origin (world +x right, +y up in the image)."""
+    from hairlib.io.scene_types import Camera
+    from hairlib.synth.cameras import intrinsics, look_at
+
+    R, t = look_at((0.0, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    return Camera(K=intrinsics(w, h, 40.0), R=R, t=t, width=w, height=h)
+
+
+def _lines(angle: float, z: float, spacing: float = 0.01, half: float = 0.3, points: int = 2) -> list[np.ndarray]:
+    """Parallel world lines in the plane Z = z whose image angle is ``angle`` (front camera):
+    world direction (sin a, -cos a, 0) projects to image (dx, dy) = (sin a, cos a)."""
+    d = np.array([math.sin(angle), -math.cos(angle), 0.0])
+    n = np.array([math.cos(angle), math.sin(angle), 0.0])
+    s = np.linspace(-half, half, points)[:, None]
+    return [o * n + s * d + np.array([0.0, 0.0, z]) for o in np.arange(-half, half + 1e-9, spacing)]
+
+
+def test_strand_orientation_gt_known_lines():
+    from hairlib.io.strandset import StrandSet
+
+    cam = _front_plane_camera()
+    depth = np.full((64, 80), 0.5)  # the plane Z = 0 is at z-depth 0.5 in this camera
+    a = math.radians(30)
+    visible = _lines(a, 0.0)
+    hidden = _lines(a + math.pi / 2, -0.05)  # 5 cm behind the depth map: never visible
+    st = StrandSet.from_list(visible + hidden)
+    ang, coh, cnt = strand_orientation_gt(st.points, st.counts, cam, depth)
+    has = np.isfinite(ang)
+    assert has.mean() > 0.3 and np.array_equal(has, cnt > 0)
+    assert np.degrees(undirected_angle_error(ang[has], a)).max() < 1e-4  # float32 points
+    assert np.allclose(coh[has], 1.0)
+    # one 2-point strand across the image marks every pixel on its way, not only its midpoint
+    one = StrandSet.from_list([np.array([[-0.3, 0.0, 0.0], [0.3, 0.0, 0.0]])])
+    ang1, _, _ = strand_orientation_gt(one.points, one.counts, cam, depth)
+    assert np.isfinite(ang1).sum() >= 80 and np.allclose(ang1[np.isfinite(ang1)], math.pi / 2)
+    # a crossing: where a vertical and a horizontal line meet, the doubled angles cancel
+    cross = StrandSet.from_list([np.array([[-0.3, 0.0, 0.0], [0.3, 0.0, 0.0]]), np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])])
+    _, cc, _ = strand_orientation_gt(cross.points, cross.counts, cam, depth)
+    centre = cam.project(np.zeros(3))[0]
+    r, c = int(round(centre[1])), int(round(centre[0]))
+    assert cc[r, c] < 0.3 and np.nanmedian(cc) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="strand_orientation_gt"):
+        strand_orientation_gt(st.points, st.counts[:-1], cam, depth)
 
 
 def test_synthetic_subject_against_gt_strands(tmp_path: Path):
-    """Gabor angles vs projected GT strand directions on hair pixels of a rendered subject.
+    """Gabor angles vs projected GT strand directions (``strand_orientation_gt``) on the hair
+    pixels of a rendered straight-hair subject: issue #3's target is a median under 10 deg.
 
-    Paper-quality target: median < 10 deg. Measured with the current renderer (Monte-Carlo
-    speckle, sub-pixel strands): 26 deg at 256 px spp 8 (this test), ~20 deg at spp 16 and
-    18-20 deg at 512 px, so the hard bound here is 35 deg (random orientations give 45 deg) and
-    a 90-degree-rotated GT must be far worse; see the issue #3 report.
+    What limits it (benchmarks/bench_orientation_synthetic.py, 256 px, 4 views): Monte-Carlo
+    pixel noise of the sub-pixel strands, not the GT or the filters: straight hair went from
+    21.6 deg (old renderer, 16 spp) to 19.0 (stratified sampler + melanin jitter, 16 spp) and
+    12.2 at 64 spp (top-50% confidence: 8.0); the GT smoothed over a Gabor-sized window is
+    within 1.3 deg of itself, and a converged (256 spp) view reaches 7.5. These two views at
+    64 spp measure 10.6 / 6.6 deg: the bounds below hold that, and say that 10 deg is met on the
+    confident half only. Wavy and curly subjects are far worse (benchmark), see the report.
     """
-    from hairlib.synth.subject import SyntheticSubjectConfig, generate_subject
     from hairlib.io.images import read_image, read_mask
     from hairlib.io.scene import load_scene
     from hairlib.io.strands import read_strands
+    from hairlib.synth.subject import SyntheticSubjectConfig, generate_subject
 
     cfg = SyntheticSubjectConfig(style="straight", length="medium", parting="left", num_strands=10000,
-                                 num_views=2, width=256, height=256, spp=8, seed=0)
+                                 num_views=2, width=256, height=256, spp=64, seed=0)
     root = generate_subject(tmp_path / "subject", cfg)
     scene = load_scene(root)
     strands = read_strands(scene.gt_strands)
-    errs, rotated = [], []
+    errs, top, rotated = [], [], []
     for i, name in enumerate(scene.names):
         mask = read_mask(scene.hair_mask_paths[i])
         om = orientation_map(read_image(scene.image_paths[i]), mask=mask)
-        gt = _gt_angle_map(strands, scene.cameras[i], np.load(root / "gt" / "depth" / f"{name}.npz")["depth"])
+        depth = np.load(root / "gt" / "depth" / f"{name}.npz")["depth"]
+        gt, coherence, _ = strand_orientation_gt(strands.points, strands.counts, scene.cameras[i], depth)
         sel = (mask >= 0.5) & np.isfinite(gt)
-        assert sel.sum() > 1000
-        errs.append(np.degrees(undirected_angle_error(om.angle[sel], gt[sel])))
+        assert sel.sum() > 0.7 * (mask >= 0.5).sum() > 5000  # GT on most hair pixels (78-89% measured)
+        err = np.degrees(undirected_angle_error(om.angle[sel], gt[sel]))
+        conf = om.confidence[sel]
+        errs.append(err)
+        top.append(err[conf >= np.median(conf)])
         rotated.append(np.degrees(undirected_angle_error(om.angle[sel], gt[sel] + math.pi / 2)))
-    med = float(np.median(np.concatenate(errs)))
-    print(f"synthetic subject: median undirected error {med:.1f} deg on hair pixels with GT")
-    assert med < 35.0
-    assert float(np.median(np.concatenate(rotated))) > 50.0
+    med, med_top = float(np.median(np.concatenate(errs))), float(np.median(np.concatenate(top)))
+    print(f"synthetic straight subject: median undirected error {med:.1f} deg on hair pixels, "
+          f"{med_top:.1f} deg on the top-50% confidence half")
+    assert med < 12.5  # issue target 10 deg: NOT met on all hair pixels at 256 px (measured 10.6 here)
+    assert med_top < 8.5 and med_top < med - 2.0  # met on the confident half (6.6), which Stage I weights most
+    assert float(np.median(np.concatenate(rotated))) > 70.0

@@ -10,7 +10,9 @@ from scipy.ndimage import maximum_filter
 from hairlib.io.scene_types import Camera
 from hairlib.io.strandset import StrandSet
 from hairlib.synth.cameras import camera_rig, distance_for_sphere, intrinsics, look_at
-from hairlib.synth.render import default_strand_radius, render_views, write_curve_file
+from hairlib.synth.render import (
+    MELANIN_GROUPS, default_strand_radius, melanin_groups, multijitter_count, render_views, write_curve_file,
+)
 
 
 def _ball(center=(0.0, 0.0, 0.0), radius=0.1, subdiv=3):
@@ -120,7 +122,15 @@ def test_masks_rgb_and_determinism():
         bg = (view.hair_mask == 0) & (view.bust_mask == 0)
         assert np.all(np.isinf(view.depth[bg])) and np.all(np.isfinite(view.depth[~bg]))
         # a plain background, a lit non-uniform subject
-        assert np.ptp(view.rgb[bg].astype(int), axis=0).max() <= 1  # box filter: no spill into bg
+        # box filter: no spill into bg. The RGB pass (stratified, spp samples) and the label pass
+        # (independent, mask_spp samples) probe different points of a pixel, so a pixel with a
+        # sliver of hair may show it in RGB with a zero mask; pixels with no coverage in their
+        # 3x3 neighbourhood must be exactly the background, and slivers must be rare.
+        far = maximum_filter(view.hair_mask + view.bust_mask, 3) == 0
+        assert far.sum() > 0.3 * bg.sum()
+        assert np.ptp(view.rgb[far].astype(int), axis=0).max() <= 1
+        bg_value = np.median(view.rgb[far].astype(int), axis=0)
+        assert (np.abs(view.rgb[bg].astype(int) - bg_value).max(1) > 1).mean() < 0.03
         fg = view.rgb[(view.bust_mask > 0.99)].astype(float).mean(1)
         assert fg.std() > 3.0
         # anti-aliasing: fractional coverage exists
@@ -200,3 +210,47 @@ def test_validation_and_radius(tmp_path):
     blocks = (tmp_path / "c.txt").read_text().strip().split("\n\n")
     assert n == 1 and len(blocks) == 1 and len(blocks[0].splitlines()) == 24
     assert np.allclose(np.loadtxt(blocks[0].splitlines())[:, :3], hair.strand(0), atol=1e-6)
+
+
+def test_melanin_groups_and_sample_counts():
+    group, scale = melanin_groups(1000, 0.3, seed=4)
+    assert group.shape == (1000,) and scale.shape == (MELANIN_GROUPS,)
+    assert np.array_equal(np.bincount(group), np.full(MELANIN_GROUPS, 1000 // MELANIN_GROUPS))  # equal counts
+    assert np.all(np.diff(scale) > 0)  # groups ordered by multiplier
+    assert abs(np.log(scale).mean()) < 0.05 and 0.25 < np.log(scale).std() < 0.33  # binned N(0, 0.3^2) logs
+    again, s2 = melanin_groups(1000, 0.3, seed=4)
+    assert np.array_equal(group, again) and np.array_equal(scale, s2)
+    assert not np.array_equal(group, melanin_groups(1000, 0.3, seed=5)[0])
+    g0, s0 = melanin_groups(1000, 0.0, seed=4)
+    assert np.all(g0 == 0) and s0.tolist() == [1.0]
+    with pytest.raises(ValueError, match="melanin_jitter"):
+        melanin_groups(10, -0.1, seed=0)
+    assert [multijitter_count(n) for n in (1, 8, 16, 32, 48, 64)] == [1, 8, 16, 35, 48, 64]
+
+
+def test_melanin_jitter_varies_colour_not_geometry():
+    """Per-strand melanin jitter: same masks and depth, different colours between strands.
+    A comb of 12 parallel vertical strands, each ~2.4 px wide, 5 px apart, in front of the ball: the spread
+    of the strands' mean brightness is lighting only without jitter, larger with it."""
+    cam = _front_camera(96, 96, distance=0.5)
+    v, f = _ball()
+    xs = np.linspace(-0.06, 0.06, 12)
+    y = np.linspace(0.05, -0.05, 12)
+    comb = StrandSet.from_array(np.stack([np.stack([np.full_like(y, x), y, np.full_like(y, 0.12)], -1) for x in xs]))
+    flat, jit = (render_views(v, f, comb, [cam], spp=16, mask_spp=8, strand_radius=0.0025, melanin_jitter=mj)[0]
+                 for mj in (0.0, 1.0))
+    assert np.array_equal(flat.hair_mask, jit.hair_mask) and np.array_equal(flat.depth, jit.depth)
+    cols = np.rint(cam.project(np.stack([xs, np.zeros(12), np.full(12, 0.12)], -1))[0][:, 0]).astype(int)
+    rows = slice(40, 56)
+    assert np.all(flat.hair_mask[rows, cols] > 0.9) and flat.hair_mask[rows].mean() < 0.7  # separate strands
+    # per-strand brightness ratio to the uniform render: lighting cancels, melanin does not
+    other = render_views(v, f, comb, [cam], spp=16, mask_spp=8, strand_radius=0.0025, melanin_jitter=0.0, seed=1)[0]
+    level = {k: np.log([x.rgb[rows, c].astype(float).mean() for c in cols]) for k, x in
+             (("flat", flat), ("jit", jit), ("other", other))}
+    noise, jitter = np.std(level["other"] - level["flat"]), np.std(level["jit"] - level["flat"])
+    print(f"per-strand log-brightness change: other seed {noise:.3f}, melanin jitter 1.0 {jitter:.3f}")
+    assert noise < 0.1 and jitter > 0.25 and jitter > 4 * noise
+    with pytest.raises(ValueError, match="sampler"):
+        render_views(v, f, comb, [cam], sampler="sobol")
+    with pytest.raises(ValueError, match="melanin_jitter"):
+        render_views(v, f, comb, [cam], melanin_jitter=float("nan"))

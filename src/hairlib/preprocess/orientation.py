@@ -160,6 +160,85 @@ def undirected_angle_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.minimum(d, math.pi - d)
 
 
+def strand_orientation_gt(points: np.ndarray, counts: np.ndarray, camera, depth: np.ndarray, *,
+                          tol: float = 0.004, step_px: float = 0.25,
+                          chunk: int = 2_000_000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ground-truth orientation map of strands seen by a camera: per-pixel doubled-angle mean
+    of the visible projected segment directions (for evaluating Gabor maps on synthetic data).
+
+    Every segment is projected and sampled every ``step_px`` pixels along its image length
+    (the footprint a pixel integrates, not only segment midpoints); a sample is visible when
+    its camera z lies within ``tol`` metres of ``depth`` at its pixel (nearest pixel centre).
+    Per pixel the visible samples' angles a_k (``ANGLE_CONVENTION``) are averaged as
+    (cos 2a, sin 2a), so a and a + pi agree and a weighted by projected length.
+
+    Args:
+        points: (P, 3) strand points, world, metres (strands concatenated, roots first).
+        counts: (N,) points per strand (no segment joins two strands).
+        camera: a ``hairlib.io.scene_types.Camera`` (OpenCV, pixel centres at integers).
+        depth: (H, W) z-depth of the front-most surface, metres (inf: background).
+        tol: visibility tolerance, metres.
+        step_px: sample spacing along a projected segment, pixels.
+        chunk: samples processed at a time (memory bound).
+    Returns:
+        angle: (H, W) float64 in [0, pi), NaN where no visible sample;
+        coherence: (H, W) |mean (cos 2a, sin 2a)| in [0, 1] (1: one direction; low at
+            crossings), NaN where none; count: (H, W) int64 visible samples.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    cnt = np.asarray(counts, dtype=np.int64)
+    depth = np.asarray(depth, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or int(cnt.sum()) != len(pts):
+        raise ValueError(f"strand_orientation_gt: points (P, 3) and counts summing to P expected, got {pts.shape}, sum {int(cnt.sum())}")
+    if depth.ndim != 2:
+        raise ValueError(f"strand_orientation_gt: depth must be (H, W), got {depth.shape}")
+    if not (tol > 0 and step_px > 0):
+        raise ValueError("strand_orientation_gt: tol and step_px must be > 0")
+    H, W = depth.shape
+    c2 = np.zeros(H * W)
+    s2 = np.zeros(H * W)
+    n = np.zeros(H * W, np.int64)
+    if len(pts) >= 2:
+        ok = np.ones(len(pts) - 1, bool)
+        ok[np.cumsum(cnt)[:-1][cnt[:-1] > 0] - 1] = False  # no segment across two strands
+        p0, p1 = pts[:-1][ok], pts[1:][ok]
+        (uv0, z0), (uv1, z1) = camera.project(p0), camera.project(p1)
+        d = uv1 - uv0
+        length = np.hypot(d[:, 0], d[:, 1])
+        keep = (z0 > 0) & (z1 > 0) & np.isfinite(length) & (length > 1e-9)
+        uv0, z0, z1, d, length = uv0[keep], z0[keep], z1[keep], d[keep], length[keep]
+        ang = direction_to_angle(d) if len(d) else np.zeros(0)
+        cos2, sin2 = np.cos(2 * ang), np.sin(2 * ang)
+        ns = np.maximum(1, np.ceil(length / step_px)).astype(np.int64)
+        ends = np.cumsum(ns)
+        start = 0
+        while start < len(ns):  # segment ranges of about ``chunk`` samples
+            stop = max(start + 1, int(np.searchsorted(ends, ends[start] - ns[start] + chunk, side="right")))
+            m = ns[start:stop]
+            seg = np.repeat(np.arange(start, stop), m)
+            k = np.arange(len(seg)) - np.repeat(np.cumsum(m) - m, m)
+            t = (k + 0.5) / ns[seg]
+            u = uv0[seg, 0] + t * d[seg, 0]
+            v = uv0[seg, 1] + t * d[seg, 1]
+            z = z0[seg] + t * (z1[seg] - z0[seg])
+            col, row = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
+            inside = (col >= 0) & (col < W) & (row >= 0) & (row < H)
+            pix = row[inside] * W + col[inside]
+            vis = np.abs(z[inside] - depth.ravel()[pix]) < tol
+            pix, sv = pix[vis], seg[inside][vis]
+            c2 += np.bincount(pix, cos2[sv], H * W)
+            s2 += np.bincount(pix, sin2[sv], H * W)
+            n += np.bincount(pix, minlength=H * W)
+            start = stop
+    has = n > 0
+    angle = np.full(H * W, np.nan)
+    coherence = np.full(H * W, np.nan)
+    angle[has] = np.mod(0.5 * np.arctan2(s2[has], c2[has]), math.pi)
+    angle[has & (angle >= math.pi)] = 0.0
+    coherence[has] = np.hypot(c2[has], s2[has]) / n[has]
+    return angle.reshape(H, W), coherence.reshape(H, W), n.reshape(H, W)
+
+
 # ----------------------------------------------------------------------------- filter bank
 
 def gabor_bank(config: OrientationConfig | None = None) -> np.ndarray:

@@ -29,6 +29,22 @@ the hair would render as a faint haze with near-empty masks. By default each str
 therefore drawn with radius ``max(physical radius, 0.3 px footprint)`` where the footprint is
 that of the farthest view at the depth of the hair's centroid: every strand is then at least
 ~0.6 px wide in every view, and 10k strands cover the scalp about as densely as 100k real ones.
+
+Per-strand colour and pixel sampling (what the Gabor orientation filters of issue #3 see):
+real hair is not one uniform colour, and a photograph integrates each pixel's footprint
+without Monte-Carlo noise. (1) ``melanin_jitter``: strand j gets eumelanin and pheomelanin
+times m_j = exp(melanin_jitter * z_j), z_j ~ N(0, 1) (seeded); since a Mitsuba BSDF belongs to
+a shape, the strands are split by m_j into ``MELANIN_GROUPS`` equal-count ``linearcurve``
+shapes, each with its group's geometric-mean multiplier. (2) The RGB pass uses Mitsuba's
+stratified ``multijitter`` sampler (spp rounded up to a ``floor(sqrt(spp))`` x ``ceil``
+grid, e.g. 32 -> 35): sub-pixel strands make the per-sample radiance vary strongly across a
+pixel (coverage, the fibre offset h of the hair lobes), and stratifying the pixel lowers that
+noise at no cost. Measured with benchmarks/bench_orientation_synthetic.py (256 px straight
+subject, 4 views, paper Gabor settings), the median orientation error against the projected
+GT strands went from 21.6 deg (independent sampler, uniform colour, 16 spp) to 19.0 (both
+changes, 16 spp) and 12.2 (64 spp); one view at 256 spp (old sampler, uniform colour) reaches 7.5. The gap is
+sample noise (the brown hair is dark, mean sRGB ~25, per-pixel noise sd ~12 at 16 spp), so
+subjects meant for orientation work want spp >= 64.
 """
 
 from __future__ import annotations
@@ -63,6 +79,9 @@ SKIN_COLOR = (0.62, 0.42, 0.33)  # linear RGB base colour of the bust
 # (measured); lighter hair loses a little more of its inter-strand multiple scattering.
 MAX_DEPTH = 4
 BACKGROUND_RADIANCE = 0.12  # constant environment: weak ambient and plain grey background
+MELANIN_JITTER = 0.3  # std of log(per-strand melanin multiplier): exp(+-0.3) = x0.74 .. x1.35
+MELANIN_GROUPS = 8  # curve shapes (one hair BSDF each) the per-strand multipliers are binned into
+RGB_SAMPLERS = ("multijitter", "independent")
 
 
 @dataclass
@@ -92,8 +111,17 @@ def _mitsuba():
     return mi
 
 
-def sensor_dict(camera: Camera, *, spp: int) -> dict:
+def multijitter_count(spp: int) -> int:
+    """Sample count Mitsuba's ``multijitter`` sampler uses for ``spp``: floor(sqrt(spp)) * ceil(spp / floor(sqrt(spp)))."""
+    a = max(1, math.isqrt(int(spp)))
+    return a * (-(-int(spp) // a))
+
+
+def sensor_dict(camera: Camera, *, spp: int, sampler: str = "independent") -> dict:
     """Mitsuba ``perspective`` sensor dict reproducing ``camera`` (see the module docstring).
+
+    ``sampler`` is a Mitsuba sampler plugin name ("independent", "multijitter", ...); for
+    "multijitter" pass a count :func:`multijitter_count` leaves unchanged to avoid its warning.
 
     Raises:
         ValueError: non-square pixels, skew, or a non-rotation R.
@@ -123,7 +151,7 @@ def sensor_dict(camera: Camera, *, spp: int) -> dict:
         "far_clip": 1e4,
         "to_world": mi.ScalarTransform4f(M.tolist()),
         "film": film,
-        "sampler": {"type": "independent", "sample_count": int(spp)},
+        "sampler": {"type": str(sampler), "sample_count": int(spp)},
     }
 
 
@@ -185,7 +213,8 @@ def _validate(bust_vertices: np.ndarray, bust_faces: np.ndarray, strands: Strand
     return v, f.astype(np.int64)
 
 
-def _hair_bsdf(hair_color: str | tuple) -> dict:
+def _hair_bsdf(hair_color: str | tuple, scale: float = 1.0) -> dict:
+    """Mitsuba ``hair`` BSDF of a colour name or (eumelanin, pheomelanin), both times ``scale``."""
     if isinstance(hair_color, str):
         if hair_color not in HAIR_COLORS:
             raise ValueError(f"synth/render.py: unknown hair_color {hair_color!r}; use one of {sorted(HAIR_COLORS)} or (eumelanin, pheomelanin)")
@@ -195,7 +224,30 @@ def _hair_bsdf(hair_color: str | tuple) -> dict:
         if len(vals) != 2 or min(vals) < 0 or not all(map(math.isfinite, vals)):
             raise ValueError(f"synth/render.py: hair_color tuple must be (eumelanin, pheomelanin) >= 0, got {hair_color!r}")
         eu, pheo = vals
-    return {"type": "hair", "eumelanin": eu, "pheomelanin": pheo}
+    return {"type": "hair", "eumelanin": eu * float(scale), "pheomelanin": pheo * float(scale)}
+
+
+def melanin_groups(num_strands: int, jitter: float, seed: int, groups: int = MELANIN_GROUPS) -> tuple[np.ndarray, np.ndarray]:
+    """Per-strand melanin multipliers binned into shapes (module docstring, point 1).
+
+    Args:
+        num_strands: N.
+        jitter: std of log m_j (0: every strand in group 0 with multiplier 1).
+        seed: the render seed (the multipliers are deterministic for it).
+        groups: number of equal-count groups.
+    Returns:
+        group: (N,) int64 group of each strand, in [0, G); scale: (G,) float64 geometric-mean
+        multiplier of each group (G = 1 when jitter is 0 or N < groups).
+    """
+    if not (math.isfinite(jitter) and jitter >= 0):
+        raise ValueError(f"synth/render.py: melanin_jitter must be finite and >= 0, got {jitter!r}")
+    if jitter == 0 or num_strands < groups:
+        return np.zeros(num_strands, np.int64), np.ones(1)
+    z = np.random.default_rng([int(seed), 0x6D656C]).standard_normal(num_strands)
+    group = np.empty(num_strands, np.int64)
+    group[np.argsort(z, kind="stable")] = np.arange(num_strands) * groups // num_strands
+    scale = np.exp(jitter * np.bincount(group, z, groups) / np.bincount(group, minlength=groups))
+    return group, scale
 
 
 def _lights(center: np.ndarray, radius: float) -> dict:
@@ -220,8 +272,10 @@ def _lights(center: np.ndarray, radius: float) -> dict:
     return out
 
 
-def _build_scenes(v, f, strands, radius, hair_color, tmp: Path, max_depth: int = MAX_DEPTH):
-    """(shaded scene, label scene) sharing the bust PLY and the curve file in ``tmp``."""
+def _build_scenes(v, f, strands, radius, hair_color, tmp: Path, max_depth: int = MAX_DEPTH,
+                  melanin_jitter: float = 0.0, seed: int = 0):
+    """(shaded scene, label scene, curves written) sharing the bust PLY and the curve files
+    (one per melanin group) in ``tmp``."""
     mi = _mitsuba()
     mesh = mi.Mesh("bust", vertex_count=len(v), face_count=len(f), has_vertex_normals=True)
     params = mi.traverse(mesh)
@@ -231,8 +285,18 @@ def _build_scenes(v, f, strands, radius, hair_color, tmp: Path, max_depth: int =
     mesh.recompute_vertex_normals()
     ply = tmp / "bust.ply"
     mesh.write_ply(str(ply))
-    curve = tmp / "hair.txt"
-    n_written = write_curve_file(curve, strands, radius) if strands.num_strands else 0
+    group, scale = melanin_groups(strands.num_strands, melanin_jitter, seed)
+    rad = np.broadcast_to(np.asarray(radius, dtype=np.float64), (len(strands.points),))
+    curves, n_written = [], 0  # (file, melanin scale) per non-empty group
+    for g in range(len(scale)) if strands.num_strands else ():
+        idx = np.flatnonzero(group == g)
+        sub = strands.subset(idx) if len(scale) > 1 else strands
+        sub_rad = rad[np.repeat(group == g, strands.counts)] if len(scale) > 1 else rad
+        path = tmp / f"hair{g}.txt"
+        n = write_curve_file(path, sub, sub_rad)
+        if n:
+            curves.append((path, float(scale[g])))
+            n_written += n
 
     flat = lambda rgb: {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(rgb)}}  # noqa: E731
     skin = {"type": "principled", "base_color": {"type": "rgb", "value": list(SKIN_COLOR)}, "roughness": 0.55, "specular": 0.35}
@@ -240,15 +304,16 @@ def _build_scenes(v, f, strands, radius, hair_color, tmp: Path, max_depth: int =
     center = 0.5 * (pts.min(0) + pts.max(0))
     size = 0.5 * float(np.linalg.norm(pts.max(0) - pts.min(0)))
 
-    def scene(integrator: dict, bust_bsdf: dict, hair_bsdf: dict, lights: dict) -> object:
+    def scene(integrator: dict, bust_bsdf: dict, hair_bsdf, lights: dict) -> object:
         d = {"type": "scene", "integrator": integrator, "bust": {"type": "ply", "filename": str(ply), "bsdf": bust_bsdf}}
-        if n_written:
-            d["hair"] = {"type": "linearcurve", "filename": str(curve), "bsdf": hair_bsdf}
+        for g, (path, sc) in enumerate(curves):
+            d[f"hair{g}"] = {"type": "linearcurve", "filename": str(path), "bsdf": hair_bsdf(sc)}
         d.update(lights)
         return mi.load_dict(d)
 
-    shaded = scene({"type": "path", "max_depth": int(max_depth)}, skin, _hair_bsdf(hair_color), _lights(center, size))
-    labels = scene({"type": "aov", "aovs": "pos:position,alb:albedo"}, flat((0, 1, 0)), flat((1, 0, 0)), {})
+    shaded = scene({"type": "path", "max_depth": int(max_depth)}, skin, lambda sc: _hair_bsdf(hair_color, sc),
+                   _lights(center, size))
+    labels = scene({"type": "aov", "aovs": "pos:position,alb:albedo"}, flat((0, 1, 0)), lambda sc: flat((1, 0, 0)), {})
     return shaded, labels, n_written
 
 
@@ -286,6 +351,8 @@ def render_views(
     hair_color: str | tuple = "brown",
     seed: int = 0,
     max_depth: int = MAX_DEPTH,
+    melanin_jitter: float = MELANIN_JITTER,
+    sampler: str = "multijitter",
 ) -> list[RenderedView]:
     """Render RGB, hair / bust coverage masks and z-depth for every camera.
 
@@ -294,13 +361,18 @@ def render_views(
         bust_faces: (F, 3) integer triangle indices.
         strands: hair polylines, world, metres (may be empty: bust only).
         cameras: OpenCV cameras (square pixels; any principal point).
-        spp: samples per pixel of the shaded (RGB) pass.
+        spp: samples per pixel of the shaded (RGB) pass (``multijitter`` rounds it up to
+            :func:`multijitter_count`).
         mask_spp: samples per pixel of the label pass (masks quantised to 1 / mask_spp).
         strand_radius: render radius in metres; None -> :func:`default_strand_radius`
             (or the per-point physical thickness / 2 where larger).
         hair_color: a name in HAIR_COLORS or (eumelanin, pheomelanin).
         seed: base sampler seed; view i uses seed * 100003 + i (deterministic).
         max_depth: path length of the RGB pass (see MAX_DEPTH).
+        melanin_jitter: std of the log per-strand melanin multiplier (module docstring;
+            0: one uniform colour). Seeded by ``seed``.
+        sampler: pixel sampler of the RGB pass, "multijitter" (stratified) or "independent"
+            (the label pass always uses "independent" at ``mask_spp``).
     Returns:
         one :class:`RenderedView` per camera, in order.
     """
@@ -308,6 +380,11 @@ def render_views(
     if int(spp) < 1 or int(mask_spp) < 1 or int(max_depth) < 2:
         raise ValueError(f"synth/render.py render_views: need spp >= 1, mask_spp >= 1, max_depth >= 2, "
                          f"got {spp}, {mask_spp}, {max_depth}")
+    if sampler not in RGB_SAMPLERS:
+        raise ValueError(f"synth/render.py render_views: sampler must be one of {RGB_SAMPLERS}, got {sampler!r}")
+    if not (isinstance(melanin_jitter, (int, float)) and math.isfinite(melanin_jitter) and 0 <= melanin_jitter <= 2):
+        raise ValueError(f"synth/render.py render_views: melanin_jitter must be in [0, 2], got {melanin_jitter!r}")
+    rgb_spp = multijitter_count(int(spp)) if sampler == "multijitter" else int(spp)
     if strand_radius is None:
         radius: np.ndarray | float = default_strand_radius(strands, cameras)
         if strands.thickness is not None:
@@ -319,14 +396,15 @@ def render_views(
     mi = _mitsuba()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="hairlib_synth_") as tmp:
-        shaded, labels, n_curves = _build_scenes(v, f, strands, radius, hair_color, Path(tmp), max_depth)
+        shaded, labels, n_curves = _build_scenes(v, f, strands, radius, hair_color, Path(tmp), max_depth,
+                                                 float(melanin_jitter), int(seed))
     log.info("render: scenes built in %.1f s (%d faces, %d curves, radius %.3g mm, variant %s)",
              time.perf_counter() - t0, len(f), n_curves, 1e3 * float(np.max(radius)), mi.variant())
     views = []
     for i, cam in enumerate(cameras):
         t1 = time.perf_counter()
         s = int(seed) * 100003 + i
-        rgb_sensor = mi.load_dict(sensor_dict(cam, spp=int(spp)))
+        rgb_sensor = mi.load_dict(sensor_dict(cam, spp=rgb_spp, sampler=sampler))
         rgb = np.array(mi.render(shaded, sensor=rgb_sensor, seed=s), dtype=np.float32)[..., :3]
         lab_sensor = mi.load_dict(sensor_dict(cam, spp=int(mask_spp)))
         mi.render(labels, sensor=lab_sensor, seed=s)

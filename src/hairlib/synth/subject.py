@@ -32,7 +32,7 @@ from hairlib.head.model import HeadModel
 from hairlib.io.scene_types import Camera
 from hairlib.io.strandset import StrandSet
 from hairlib.synth.cameras import LAYOUTS, camera_rig, distance_for_sphere
-from hairlib.synth.render import HAIR_COLORS, RenderedView, default_strand_radius, render_views
+from hairlib.synth.render import HAIR_COLORS, MELANIN_JITTER, RenderedView, default_strand_radius, render_views
 
 log = logging.getLogger("hairlib.synth")
 
@@ -55,6 +55,8 @@ class SyntheticSubjectConfig:
         shape_std: betas ~ N(0, shape_std^2) for every shape component (0: the template).
         hair_color: a name of ``HAIR_COLORS`` or (eumelanin, pheomelanin).
         strand_radius: render radius in metres, None: ``default_strand_radius``.
+        melanin_jitter: per-strand colour variation, std of the log melanin multiplier
+            (``hairlib.synth.render``; 0: one uniform colour, as before this field existed).
     """
 
     style: str
@@ -71,6 +73,7 @@ class SyntheticSubjectConfig:
     hair_color: str | tuple = "brown"
     strand_radius: float | None = None
     fov_deg: float = 30.0
+    melanin_jitter: float = MELANIN_JITTER
 
     def hairstyle_params(self):
         """The ``HairstyleParams`` of this subject (clumping / noise at their defaults)."""
@@ -100,6 +103,9 @@ class SyntheticSubjectConfig:
             raise bad("hair_color", f"unknown colour {self.hair_color!r}; use one of {sorted(HAIR_COLORS)}")
         if self.strand_radius is not None and not (math.isfinite(self.strand_radius) and self.strand_radius > 0):
             raise bad("strand_radius", f"must be None or > 0 metres, got {self.strand_radius!r}")
+        mj = self.melanin_jitter
+        if isinstance(mj, bool) or not isinstance(mj, (int, float)) or not (math.isfinite(mj) and 0 <= mj <= 2):
+            raise bad("melanin_jitter", f"must be a number in [0, 2], got {mj!r}")
 
 
 def face_region(vertices: np.ndarray, faces: np.ndarray, landmarks3d: np.ndarray) -> np.ndarray:
@@ -167,7 +173,8 @@ def build_subject(config: SyntheticSubjectConfig) -> SubjectGeometry:
 def render_subject(config: SyntheticSubjectConfig, geom: SubjectGeometry) -> list[RenderedView]:
     """Render every view of ``geom`` with the config's spp, strand radius, colour and seed."""
     return render_views(geom.vertices, geom.head.f, geom.strands, geom.cameras, spp=config.spp,
-                        strand_radius=config.strand_radius, hair_color=config.hair_color, seed=config.seed)
+                        strand_radius=config.strand_radius, hair_color=config.hair_color, seed=config.seed,
+                        melanin_jitter=float(config.melanin_jitter))
 
 
 def _write_gt(root: Path, g: SubjectGeometry, views: list[RenderedView]) -> None:

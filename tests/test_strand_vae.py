@@ -34,15 +34,18 @@ def _helix(n: int, l: int = 100, seed: int = 0) -> np.ndarray:
 
 def test_shapes_root_and_validation():
     torch.manual_seed(0)
-    vae = StrandVAE(TINY)
+    vae = StrandVAE(TINY).eval()
     x = torch.from_numpy(_helix(5))
     mu, ls = vae.encode(x)
     assert mu.shape == (5, 64) and ls.shape == (5, 64)
     y = vae.decode(mu)
     assert y.shape == (5, 100, 3) and torch.all(y[:, 0] == 0)
-    rec, mu2, _ = vae.eval()(x)
+    rec, mu2, _ = vae(x)
     assert rec.shape == (5, 100, 3) and torch.allclose(mu, mu2)
-    assert torch.allclose(vae.encode(x[:1])[0], mu[:1], atol=1e-5)  # GroupNorm: batch-independent codes
+    assert torch.allclose(vae.encode(x[:1])[0], mu[:1], atol=1e-5)  # eval-mode BatchNorm: batch-independent codes
+    vae.train()
+    assert torch.allclose(torch.from_numpy(encode_strands(vae, x[:1].numpy())), mu[:1], atol=1e-5)
+    assert vae.training  # encode_strands restores the mode
     with pytest.raises(ValueError, match="vae.py.*\\(B, 100, 3\\)"):
         vae.encode(torch.zeros(2, 50, 3))
     with pytest.raises(ValueError, match="unknown model config"):

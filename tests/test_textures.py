@@ -10,7 +10,8 @@ import trimesh
 from hairlib.head.template import template_head, uv_signed_areas
 from hairlib.prior.alignment import scalp_frames, unalign_strands
 from hairlib.prior.textures import (TextureDataset, build_texture_dataset, hairstyle_to_texture, scalp_grid,
-                                    subsample_texture, texel_uv, texture_to_strands)
+                                    subsample_texture, texel_uv, texture_to_random_strands,
+                                    texture_to_strands)
 from hairlib.synth.hairstyle import sample_scalp_roots
 
 torch.set_num_threads(1)
@@ -122,6 +123,44 @@ def test_texture_round_trip_with_stand_in_vae(head):
         hairstyle_to_texture(np.zeros((0, L, 3)), head, None, vae, resolution=64)
 
 
+def test_random_strands_from_full_and_low_resolution_textures(head):
+    """1024 strands at random on-scalp texels; LR codes interpolated from on-scalp texels only."""
+    vae = TipVAE()
+    R, f, off = 64, 8, (3, 5)
+    pts, gmask, _ = scalp_grid(head, None, R)
+    u, v = texel_uv(R)[..., 0], texel_uv(R)[..., 1]
+    Z = np.zeros((64, R, R), np.float32)
+    Z[2] = np.where(gmask, 0.05 + 0.1 * u + 0.05 * v, 0.0)  # tip length linear in UV on the scalp
+    full = texture_to_random_strands(Z, gmask, head, None, vae, num_strands=500, grid_resolution=R, seed=1)
+    assert full.num_strands == 500
+    roots = full.roots
+    tree_idx = np.array([np.flatnonzero(np.all(np.isclose(pts[gmask], r, atol=1e-6), axis=1))[0] for r in roots[:50]])
+    lengths = np.linalg.norm(full.as_array()[:50, -1] - roots[:50], axis=1)
+    assert np.allclose(lengths, Z[2][gmask][tree_idx], atol=1e-5)  # exact texel codes at r = R
+    # more strands than on-scalp texels: all of them, once each
+    every = texture_to_random_strands(Z, gmask, head, None, vae, num_strands=10 ** 6, grid_resolution=R)
+    assert every.num_strands == gmask.sum()
+    # LR subsample: off-scalp texels carry garbage that must not leak into decoded strands
+    lr = subsample_texture(Z, *off).copy()
+    lr_mask = subsample_texture(gmask, *off)
+    lr[2][~lr_mask] = 50.0
+    hs = texture_to_random_strands(lr, np.ones((8, 8), bool), head, None, vae, num_strands=300, grid_resolution=R,
+                                   offset=off, seed=2)
+    assert 250 <= hs.num_strands <= 300
+    ln = np.linalg.norm(hs.as_array()[:, -1] - hs.roots, axis=1)
+    assert ln.max() < 0.05 + 0.1 + 0.05 + 1e-4 and ln.min() > 0.05 - 1e-4  # interpolated, never the garbage
+    # a full-grid texel on an LR texel centre takes that texel's code exactly
+    q, t = np.argwhere(lr_mask)[len(np.argwhere(lr_mask)) // 2]
+    hs_all = texture_to_random_strands(lr, np.ones((8, 8), bool), head, None, vae, num_strands=10 ** 6,
+                                       grid_resolution=R, offset=off)
+    target = pts[off[0] + f * q, off[1] + f * t]
+    k = np.flatnonzero(np.all(np.isclose(hs_all.roots, target, atol=1e-6), axis=1))
+    assert len(k) == 1
+    assert abs(np.linalg.norm(hs_all.as_array()[k[0], -1] - target) - lr[2, q, t]) < 1e-5
+    with pytest.raises(ValueError, match="does not match"):
+        texture_to_random_strands(lr, np.ones((4, 4), bool), head, None, vae, grid_resolution=R, offset=off)
+
+
 def test_texture_dataset_compact_storage(head, tmp_path):
     vae = TipVAE()
     styles = [_straight_hairstyle(head, 3000, seed=s) for s in (1, 2)]
@@ -159,7 +198,7 @@ def test_train_and_evaluate_writes_samples_and_report(head, tmp_path):
     train, held = split_textures(ds)
     assert list(held) == [2] and list(train) == [0, 1]
     res = evaluate_diffusion(load_diffusion(path), ds, held, train, vae, head, tmp_path, resolve_profile("test", over))
-    assert len(res["samples"]) == 2 and res["samples"][0].num_strands == subsample_texture(ds.mask, 4, 4).sum()
+    assert len(res["samples"]) == 2 and res["samples"][0].num_strands == 1024  # 1024-strand hairstyles
     names = {p.name for p in (tmp_path / "samples").iterdir()}
     assert {"sample_000.hair", "sample_000.png", "sample_001.hair"} <= names
     csv = (tmp_path / "reports" / "diffusion_eval.csv").read_text().splitlines()

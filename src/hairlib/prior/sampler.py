@@ -111,19 +111,21 @@ def _preview_png(path: Path, strands, title: str) -> Path:
 
 def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head, vertices: np.ndarray | None = None,
                       in_channels: int = 64, num_steps: int = 18, offset: tuple[int, int] = (4, 4),
-                      seed: int = 0, S_churn: float = 0.0, device="cpu") -> list:
-    """Sample ``n`` Z_LR (C, 32, 32), decode each on-scalp texel into a strand, write files.
+                      seed: int = 0, S_churn: float = 0.0, device="cpu", num_strands: int = 1024) -> list:
+    """Sample ``n`` Z_LR (C, 32, 32) and decode each into a ``num_strands``-strand hairstyle.
 
-    Texel (q, r) of a sample is rooted at texel (s_i + 8q, s_j + 8r) of the 256 x 256 scalp
-    grid for ``offset`` (s_i, s_j); only on-scalp texels give strands (~443 of 1024 on the
-    template head, whose scalp covers ~43% of the UV square). Writes ``sample_{k:03d}.hair``
-    and ``sample_{k:03d}.png`` (front and side line plots) into ``out_dir``.
+    Texel (q, r) of a sample sits at texel (s_i + 8q, s_j + 8r) of the 256 x 256 scalp grid
+    for ``offset`` (s_i, s_j); strands are rooted at ``num_strands`` random on-scalp texels of
+    that grid, their codes interpolated from the sample's on-scalp texels
+    (:func:`hairlib.prior.textures.texture_to_random_strands`; the template scalp covers ~43%
+    of the UV square, ~443 of the 1024 LR texels). Writes ``sample_{k:03d}.hair`` and
+    ``sample_{k:03d}.png`` (front and side line plots) into ``out_dir``.
 
     Returns:
         list of the n decoded StrandSets (world, metres).
     """
     from hairlib.io.strands import write_strands
-    from hairlib.prior.textures import texture_to_strands
+    from hairlib.prior.textures import texture_to_random_strands
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,7 +134,8 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
                     generator=gen, device=device).cpu()
     result = []
     for k in range(int(n)):
-        hs = texture_to_strands(z[k], np.ones((32, 32), bool), head, vertices, vae, grid_resolution=256, offset=offset)
+        hs = texture_to_random_strands(z[k], np.ones(z.shape[-2:], bool), head, vertices, vae, num_strands=num_strands,
+                                       grid_resolution=256, offset=offset, seed=int(seed) * 1000 + k)
         write_strands(out / f"sample_{k:03d}.hair", hs)
         _preview_png(out / f"sample_{k:03d}.png", hs, f"diffusion sample {k}: {hs.num_strands} strands")
         result.append(hs)

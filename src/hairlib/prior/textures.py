@@ -183,9 +183,16 @@ def encode_local(vae, local: np.ndarray, batch: int = 4096) -> np.ndarray:
     p = next(iter(vae.parameters()), None)
     device = p.device if p is not None else torch.device("cpu")
     out = []
-    for a in range(0, len(local), batch):
-        x = torch.as_tensor(np.asarray(local[a:a + batch]), dtype=torch.float32, device=device)
-        out.append(vae.encode(x)[0].float().cpu().numpy())
+    was_training = getattr(vae, "training", False)
+    if hasattr(vae, "eval"):
+        vae.eval()  # BatchNorm running statistics: codes independent of the batch
+    try:
+        for a in range(0, len(local), batch):
+            x = torch.as_tensor(np.asarray(local[a:a + batch]), dtype=torch.float32, device=device)
+            out.append(vae.encode(x)[0].float().cpu().numpy())
+    finally:
+        if hasattr(vae, "train"):
+            vae.train(was_training)
     z = np.concatenate(out, 0) if out else np.zeros((0, LATENT_DIM), np.float32)
     if z.ndim != 2 or not np.isfinite(z).all():
         raise ValueError(f"prior/textures.py: encoder returned {z.shape} codes (or non-finite values)")
@@ -248,6 +255,63 @@ def texture_to_strands(Z, mask: np.ndarray, head: HeadModel, vertices: np.ndarra
     if not local:
         return StrandSet.from_list([])
     world = unalign_strands(np.concatenate(local, 0), scalp_frames(head, vertices), pts[m], face_idx[m])
+    return StrandSet.from_array(world.astype(np.float32))
+
+
+@torch.no_grad()
+def texture_to_random_strands(Z, mask: np.ndarray, head: HeadModel, vertices: np.ndarray | None, vae, *,
+                              num_strands: int = 1024, grid_resolution: int = 256, offset: tuple[int, int] = (4, 4),
+                              seed: int = 0, batch: int = 4096) -> StrandSet:
+    """Decode ``num_strands`` strands rooted at random on-scalp texels of the R x R grid.
+
+    Z (C, r, r) is a full texture (r = R = ``grid_resolution``) or a subsample at ``offset``
+    (r = R / factor, e.g. a 32 x 32 Z_LR of the diffusion prior): then each full-grid texel
+    takes the mask-normalised bilinear interpolation of the on-scalp texels of Z around it
+    (texel (q, t) of Z sits at full texel (s_i + factor q, s_j + factor t)), so codes off the
+    scalp -- unconstrained in a diffusion sample -- never leak in. ``mask`` (r, r) marks the
+    valid texels of Z (and'ed with the scalp coverage). Texels are drawn without replacement
+    (all of them when fewer than ``num_strands`` lie on the scalp).
+
+    Returns:
+        StrandSet (world, metres) of min(num_strands, on-scalp texels) strands.
+    """
+    Zt = (Z.detach() if torch.is_tensor(Z) else torch.as_tensor(np.asarray(Z, np.float32))).float().cpu()
+    if Zt.ndim != 3 or Zt.shape[1] != Zt.shape[2]:
+        raise ValueError(f"prior/textures.py: Z must be (C, r, r), got {tuple(Zt.shape)}")
+    r, big = int(Zt.shape[1]), int(grid_resolution)
+    if big % r:
+        raise ValueError(f"prior/textures.py: grid_resolution {big} is not a multiple of the texture size {r}")
+    g = scalp_grid_full(head, vertices, big)
+    f = big // r
+    m_lr = torch.as_tensor(np.asarray(mask, bool))
+    if tuple(m_lr.shape) != (r, r):
+        raise ValueError(f"prior/textures.py: mask {tuple(m_lr.shape)} does not match Z {tuple(Zt.shape)}")
+    if f == 1:
+        full, ok = Zt, (m_lr.numpy() & g.mask)
+    else:
+        m_lr = m_lr & torch.as_tensor(g.mask[offset[0]::f, offset[1]::f])
+        # full texel i has LR coordinate (i - s_i) / f; sample Z there with bilinear weights
+        coords = [(torch.arange(big, dtype=torch.float32) - float(o)) / f for o in offset]
+        gi, gj = torch.meshgrid(coords[0], coords[1], indexing="ij")
+        grid = torch.stack([gj / (r - 1) * 2 - 1, gi / (r - 1) * 2 - 1], -1)[None]  # x = column, y = row
+        w = m_lr.float()[None, None]
+        num = torch.nn.functional.grid_sample((Zt * w[0])[None], grid, mode="bilinear", align_corners=True,
+                                              padding_mode="border")[0]
+        den = torch.nn.functional.grid_sample(w, grid, mode="bilinear", align_corners=True, padding_mode="border")[0, 0]
+        full = num / den.clamp_min(1e-6)
+        ok = g.mask & (den.numpy() > 1e-3)
+    cand = np.flatnonzero(ok.reshape(-1))
+    rng = np.random.default_rng(int(seed))
+    pick = np.sort(rng.choice(cand, min(int(num_strands), len(cand)), replace=False)) if len(cand) else cand
+    codes = full.reshape(full.shape[0], -1)[:, torch.as_tensor(pick)].T.contiguous()
+    p = next(iter(vae.parameters()), None)
+    device = p.device if p is not None else torch.device("cpu")
+    local = [vae.decode(codes[a:a + batch].to(device)).float().cpu().numpy() for a in range(0, len(codes), batch)]
+    if not local:
+        return StrandSet.from_list([])
+    pts = g.points.reshape(-1, 3)[pick]
+    face_idx = g.face_idx.reshape(-1)[pick]
+    world = unalign_strands(np.concatenate(local, 0), scalp_frames(head, vertices), pts, face_idx)
     return StrandSet.from_array(world.astype(np.float32))
 
 

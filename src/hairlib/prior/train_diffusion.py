@@ -238,7 +238,7 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
 
     from hairlib.prior.edm import edm_coefficients
     from hairlib.prior.sampler import sample_hairstyles, strand_stats
-    from hairlib.prior.textures import subsample_texture, texture_to_strands
+    from hairlib.prior.textures import texture_to_random_strands
     from hairlib.synth.collision import BustCollider
 
     out = Path(out_dir)
@@ -271,9 +271,8 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
     t_sample = time.perf_counter() - t0
     c_sample = time.process_time() - c0
     ref_ids = train_ids[np.random.default_rng(seed).choice(len(train_ids), min(len(train_ids), len(samples)), replace=False)]
-    mask_lr = subsample_texture(ds.mask, 4, 4)
-    refs = [texture_to_strands(subsample_texture(ds.texture(t), 4, 4), mask_lr, head, None, vae, grid_resolution=256,
-                               offset=(4, 4)) for t in ref_ids]
+    refs = [texture_to_random_strands(ds.texture(t), ds.mask, head, None, vae, num_strands=1024,
+                                      grid_resolution=ds.resolution, seed=seed * 1000 + k) for k, t in enumerate(ref_ids)]
     centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
     st_s = [strand_stats(s, centre) for s in samples]
     st_r = [strand_stats(s, centre) for s in refs]
@@ -285,7 +284,8 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
     inside_s = float(np.mean([collider.inside(s.points).mean() for s in samples]))
     inside_r = float(np.mean([collider.inside(s.points).mean() for s in refs]))
     rows.append(("realism", "share of points inside the bust (sample vs train)", inside_s, inside_r))
-    rows.append(("realism", "strands per sampled hairstyle", float(np.mean([s.num_strands for s in samples])), 1024))
+    rows.append(("realism", "strands per sampled hairstyle (sample vs train)", float(np.mean([s.num_strands for s in samples])),
+                 float(np.mean([s.num_strands for s in refs]))))
     t = dict(timing or {})
     t.update({"sample_wall_s": t_sample, "sample_cpu_s": c_sample})
     rows += [("timing", k, float(v), "") for k, v in t.items()]

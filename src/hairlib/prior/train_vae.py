@@ -6,7 +6,7 @@ config, dataset SHA-256, timings), ``checkpoints/vae/ckpt_step{N}.pt``, ``curves
 
 Optimiser: Adam with cosine annealing of the learning rate. The ``paper`` profile is the
 paper's verbatim (1e-4 -> 1e-5); ``test`` and ``preview`` start at 1e-3 (-> 1e-5) so that
-their few thousand CPU steps converge, and clip the gradient norm. Held-out strands are
+their few thousand CPU steps converge (``test`` also clips the gradient norm). Held-out strands are
 those of every ``holdout_every``-th hairstyle (never seen in training).
 """
 
@@ -45,7 +45,9 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
         "model": {"enc_block": "basic", "enc_layers": [1, 1, 1, 1], "enc_widths": [16, 32, 64, 128],
                   "dec_layers": 4, "dec_width": 64},
-        "steps": 3000, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 250, "keep": 2,
+        # 6000 steps of 128: held-out 3.7 mm mean (3000 steps: 5.0 mm); clipping the gradient
+        # norm at 10 slowed the early steps ~10x, and lr 3e-3 diverged (measured, 2-core CPU)
+        "steps": 6000, "batch": 128, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 500, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.

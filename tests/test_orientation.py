@@ -121,6 +121,44 @@ def test_fft_direct_and_tiled_agree(monkeypatch):
     assert np.allclose(tiled.variance[same], fft.variance[same], atol=1e-5)
 
 
+def test_steerable_basis_reconstructs_bank():
+    """The "fft" path filters with K angular-harmonic kernels: G_b = sum_k U[b, k] Q_k to
+    float32 precision, K = 31 << 180 for the paper's bank; a coarse bank keeps all A kernels."""
+    cfg = OrientationConfig()
+    U, Q = O._basis(cfg)
+    assert U.shape == (180, 31) and Q.shape == (31, 17, 17)
+    bank = gabor_bank(cfg).astype(np.float64)
+    rec = np.einsum("bk,kij->bij", U.astype(np.float64), Q)
+    rel = np.linalg.norm((rec - bank).reshape(180, -1), axis=1) / np.linalg.norm(bank.reshape(180, -1), axis=1)
+    assert rel.max() < 1e-6
+    b = np.arange(180) * math.pi / 180
+    assert np.allclose(U[:, 0], 1.0) and np.allclose(U[:, 1], np.cos(2 * b), atol=1e-6)
+    assert np.allclose(U[:, 16], np.sin(2 * b), atol=1e-6)
+    assert np.allclose(Q, Q[:, ::-1, ::-1], atol=1e-12)  # point symmetric: real spectra
+    U8, Q8 = O._basis(OrientationConfig(num_angles=8))
+    assert np.array_equal(U8, np.eye(8, dtype=np.float32))
+    assert np.allclose(Q8, gabor_bank(OrientationConfig(num_angles=8)), atol=1e-7)
+
+
+def test_fft_odd_sizes_phase_and_uneven_tiles(monkeypatch):
+    """Non-FFT-friendly sizes (wrap-padded to a fast length), a non-zero phase (complex
+    spectra) and uneven tiles all give the direct method's angles and variances."""
+    img = texture(61, 83, seed=7)
+    for cfg_kw in ({}, {"phase": 0.7}, {"num_angles": 12}):
+        fft = orientation_map(img, OrientationConfig(**cfg_kw))
+        direct = orientation_map(img, OrientationConfig(method="direct", **cfg_kw))
+        same = fft.angle == direct.angle
+        assert same.mean() > 0.99, cfg_kw
+        assert np.allclose(fft.variance[same], direct.variance[same], rtol=1e-4, atol=1e-6), cfg_kw
+    whole = orientation_map(img)
+    monkeypatch.setattr(O, "_TILE", 19)  # rows 16+16+16+13, cols 4 x 17 + 15
+    assert O._tiles(61, 83, 31, 8) == (16, 17)
+    tiled = orientation_map(img)
+    same = tiled.angle == whole.angle
+    assert same.mean() > 0.99
+    assert np.allclose(tiled.variance[same], whole.variance[same], rtol=1e-4, atol=1e-6)
+
+
 def test_variance_clean_below_noise_and_ranges():
     clean = orientation_map(grating(0.6))
     noise = orientation_map(np.random.default_rng(2).random((64, 64)).astype(np.float32))

@@ -11,7 +11,16 @@ official preprocessing (NeuralHaircut ``calc_orientation_maps.py``) the grey ima
 (0.2989 R + 0.5870 G + 0.1140 B, in [0, 1]) is first band-passed by a difference of Gaussians
 (sigmas 0.4 and 10 px, 'nearest' borders, truncated at 4 sigma) and the Gabor filtering uses
 periodic ('wrap') borders. Both methods here compute that same circular convolution:
-"fft" (tiled real FFTs, spectra cached) and "direct" (one cv2.filter2D per kernel).
+"direct" (one cv2.filter2D per kernel, as the official script) and "fft" (the default). Each
+pixel of G_b is a smooth pi-periodic function of b, so the bank is steerable to float32
+precision with K = 31 angular harmonics, G_b = sum_k U[b, k] Q_k (U = [1, cos 2mb, sin 2mb],
+m <= 15, discarded energy < 2^-25): "fft" convolves the image with the K basis kernels Q_k by
+real FFTs (spectra cached per size; the whole image when its size is FFT-friendly, else
+wrap-padded tiles of a fast size), then per cache-sized pixel block forms R = B U^T (the A
+responses of each pixel, one matrix product), |R|, its argmax and sum, and Var as the dot
+product of |R| with the row D[a] of the (A, A) table of squared angular distances.
+benchmarks/bench_orientation.py, 512 x 512 on the shared 2-core machine at load ~5: "fft"
+0.24 s wall (0.28 s CPU), "direct" 1.43 s, same angle on 99.99% of pixels.
 
 ANGLE CONVENTION (the one constant every stage shares, see ``ANGLE_CONVENTION``): the
 orientation of a line in the image is the angle from the image +y axis (downwards) rotating
@@ -39,6 +48,7 @@ from typing import Literal
 import cv2
 import numpy as np
 import scipy.fft as sfft
+import torch
 
 from hairlib.io.images import read_image, read_mask, write_image
 
@@ -48,8 +58,9 @@ ANGLE_CONVENTION = ("angle from image +y (down) towards image +x (right), mod pi
                     "direction (dx, dy) = (sin a, cos a) in pixels")
 VAR_UNIFORM = math.pi ** 2 / 12.0  # Var of a flat response (no information), rad^2
 GREY_WEIGHTS = (0.2989, 0.5870, 0.1140)  # R, G, B, as the official rgb2gray
-_STACK_BUDGET = 256 * 2 ** 20  # bytes: one FFT tile's (A, N0, N1) float32 response stack
-_TILE = 256  # output tile side when the whole image does not fit the budget
+_STACK_BUDGET = 256 * 2 ** 20  # bytes: one tile's float32 response stack, (K or A, n0, n1)
+_TILE = 1024  # largest output tile side when the whole image does not fit the budget
+_RANK_TOL = 2.0 ** -25  # discarded relative energy of the bank's angular expansion (half float32 unit roundoff)
 _WORKERS = max(1, min(8, os.cpu_count() or 1))  # FFT and reduction threads
 _VIEW = re.compile(r"^(\d{3})\.png$")
 
@@ -95,7 +106,7 @@ class OrientationConfig:
         def bad(key: str, msg: str) -> ValueError:
             return ValueError(f"OrientationConfig.{key}: {msg}, got {getattr(self, key)!r}")
         if int(self.num_angles) != self.num_angles or not 2 <= self.num_angles <= 255:
-            raise bad("num_angles", "must be an integer in [2, 255]")  # 8 index bits in _reduce_block
+            raise bad("num_angles", "must be an integer in [2, 255]")
         for key in ("sigma_x", "sigma_y", "frequency", "confidence_cap"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
@@ -241,6 +252,17 @@ def strand_orientation_gt(points: np.ndarray, counts: np.ndarray, camera, depth:
 
 # ----------------------------------------------------------------------------- filter bank
 
+def _bank64(cfg: OrientationConfig) -> np.ndarray:
+    """The bank of :func:`gabor_bank` in float64: (A, k, k)."""
+    r = cfg.kernel_size // 2
+    y, x = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float64)
+    b = (np.arange(cfg.num_angles) * math.pi / cfg.num_angles)[:, None, None]
+    u = -x * np.cos(b) + y * np.sin(b)
+    v = x * np.sin(b) + y * np.cos(b)
+    env = np.exp(-0.5 * (u ** 2 / cfg.sigma_x ** 2 + v ** 2 / cfg.sigma_y ** 2)) / (2 * math.pi * cfg.sigma_x * cfg.sigma_y)
+    return env * np.cos(2 * math.pi * cfg.frequency * u + cfg.phase)
+
+
 def gabor_bank(config: OrientationConfig | None = None) -> np.ndarray:
     """The real Gabor kernels G_b, b = i pi / A: (A, k, k) float32, row = y (down), col = x.
 
@@ -252,31 +274,70 @@ def gabor_bank(config: OrientationConfig | None = None) -> np.ndarray:
     """
     cfg = config or OrientationConfig()
     cfg.validate()
-    r = cfg.kernel_size // 2
-    y, x = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float64)
-    b = (np.arange(cfg.num_angles) * math.pi / cfg.num_angles)[:, None, None]
-    u = -x * np.cos(b) + y * np.sin(b)
-    v = x * np.sin(b) + y * np.cos(b)
-    env = np.exp(-0.5 * (u ** 2 / cfg.sigma_x ** 2 + v ** 2 / cfg.sigma_y ** 2)) / (2 * math.pi * cfg.sigma_x * cfg.sigma_y)
-    return (env * np.cos(2 * math.pi * cfg.frequency * u + cfg.phase)).astype(np.float32)
+    return _bank64(cfg).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _basis(cfg: OrientationConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Steerable (angular Fourier) factorisation of the bank, exact to float32:
+    G_b = sum_k U[b, k] Q_k.
+
+    Every pixel of G_b is a smooth pi-periodic function of b, so its DFT over the A bins,
+    F_m = sum_i G_{b_i} exp(-2 pi j m i / A), decays fast in m, and
+    G_b = (F_0 + 2 sum_{m=1..M} (Re F_m cos(2 m b) - Im F_m sin(2 m b))) / A
+    holds up to the energy of the harmonics above M. M is the smallest order whose discarded
+    energy is below ``_RANK_TOL`` (relative Frobenius norm, under float32 rounding): M = 15,
+    K = 2M + 1 = 31 for the paper's bank (its truncated SVD would need 30). Returns U (A, K)
+    float32 [1, cos 2mb, sin 2mb] and Q (K, k, k) float64 (point symmetric like the G_b when
+    psi = 0). When K would reach A, U = I and Q = the bank.
+    """
+    bank = _bank64(cfg)
+    A, k = bank.shape[0], bank.shape[1]
+    F = np.fft.rfft(bank.reshape(A, -1), axis=0)  # (A // 2 + 1, k^2)
+    e = np.sum(np.abs(F) ** 2, axis=1)
+    e[1:(A + 1) // 2] *= 2.0  # m and A - m (the Nyquist term of an even A appears once)
+    tail = np.sqrt(np.cumsum(e[::-1])[::-1] / max(float(e.sum()), 1e-300))  # tail[m]: energy of orders >= m
+    above = np.nonzero(np.append(tail, 0.0)[1:] <= _RANK_TOL)[0]  # above[0] = M: orders > M negligible
+    M = int(above[0]) if above.size else A
+    if 2 * M + 1 >= A:
+        return np.eye(A, dtype=np.float32), bank
+    m = np.arange(1, M + 1)
+    ang = 2.0 * math.pi * np.outer(np.arange(A), m) / A  # = 2 m b
+    U = np.concatenate([np.ones((A, 1)), np.cos(ang), np.sin(ang)], axis=1)
+    Q = np.concatenate([F[:1].real, 2.0 * F[1:M + 1].real, -2.0 * F[1:M + 1].imag], axis=0) / A
+    return np.ascontiguousarray(U, dtype=np.float32), Q.reshape(2 * M + 1, k, k)
 
 
 @functools.lru_cache(maxsize=4)
 def _spectra(cfg: OrientationConfig, n0: int, n1: int) -> np.ndarray:
-    """rfft2 of the bank placed for circular convolution on an (n0, n1) grid: (A, n0, n1//2+1).
-
-    Real (float32) when the kernels are point-symmetric (psi = 0), else complex64.
-    """
-    bank = gabor_bank(cfg)
-    r = cfg.kernel_size // 2
-    grid = np.zeros((cfg.num_angles, n0, n1), np.float32)
-    for dy in range(-r, r + 1):
+    """rfft2 of the basis kernels Q_k (``_basis``) placed for circular convolution on an
+    (n0, n1) grid: (K, n0, n1//2+1); real (float32) when the kernels are point-symmetric
+    (psi = 0), else complex64."""
+    q = _basis(cfg)[1]
+    K, r = q.shape[0], cfg.kernel_size // 2
+    # separable 2-D DFT of the k x k support (float64, ``chunk`` kernels at a time): rfft along
+    # x of the k kernel rows wrapped onto the n1 grid, then those k rows wrapped onto the n0
+    # grid and one FFT along y
+    spec = np.empty((K, n0, n1 // 2 + 1), np.complex64)
+    chunk = 8
+    for c0 in range(0, K, chunk):
+        qc = q[c0:c0 + chunk]
+        rows = np.zeros((len(qc), 2 * r + 1, n1), np.float64)
         for dx in range(-r, r + 1):
-            grid[:, dy % n0, dx % n1] += bank[:, dy + r, dx + r]
-    spec = sfft.rfft2(grid, workers=_WORKERS)
+            rows[:, :, dx % n1] += qc[:, :, dx + r]
+        rows_f = sfft.rfft(rows, axis=2, workers=_WORKERS)
+        full = np.zeros((len(qc), n0, n1 // 2 + 1), np.complex128)
+        for dy in range(-r, r + 1):
+            full[:, dy % n0] += rows_f[:, dy + r]
+        spec[c0:c0 + chunk] = sfft.fft(full, axis=1, workers=_WORKERS, overwrite_x=True)
     if np.abs(spec.imag).max() <= 1e-6 * max(float(np.abs(spec.real).max()), 1e-30):
-        return np.ascontiguousarray(spec.real, dtype=np.float32)
-    return spec.astype(np.complex64)
+        return np.ascontiguousarray(spec.real)
+    return spec
+
+
+def _fast_len(n: int) -> int:
+    """Smallest 5-smooth length >= n (a fast real-FFT size)."""
+    return int(sfft.next_fast_len(n, real=True))
 
 
 # ----------------------------------------------------------------------------- filtering
@@ -311,89 +372,106 @@ def preprocess_grey(image: np.ndarray, config: OrientationConfig | None = None) 
     return blur(cfg.dog_sigmas[0]) - blur(cfg.dog_sigmas[1])
 
 
-def _responses_fft(patch: np.ndarray, cfg: OrientationConfig, halo: int, chunk: int = 30) -> list[np.ndarray]:
-    """Circular convolution of an (n0, n1) patch with the bank, cropped by ``halo`` per side:
-    chunks of (C, n0 - 2 halo, n1 - 2 halo) float32 signed responses, in bin order."""
+def _responses_fft(patch: np.ndarray, cfg: OrientationConfig, off: tuple[int, int], size: tuple[int, int],
+                   chunk: int = 8) -> np.ndarray:
+    """Basis responses B_k = Q_k * patch (circular convolution of the (n0, n1) patch), cropped
+    to rows off[0]..off[0]+size[0] and columns off[1]..off[1]+size[1]: (K, h * w) float32.
+
+    The bank responses are then R_b = sum_k U[b, k] B_k (``_reduce``): K (31 for the paper's
+    bank) inverse FFTs instead of A = 180. Products and inverse FFTs run ``chunk`` kernels at a
+    time (memory: one (chunk, n0, n1 // 2 + 1) complex64 buffer).
+    """
     n0, n1 = patch.shape
+    (o0, o1), (h, w) = off, size
     spec = _spectra(cfg, n0, n1)
-    fi = sfft.rfft2(patch, workers=_WORKERS)
-    buf = np.empty((min(chunk, cfg.num_angles),) + fi.shape, np.complex64)
-    out = []
-    for c0 in range(0, cfg.num_angles, chunk):
+    fi = sfft.rfft2(patch, workers=_WORKERS).astype(np.complex64, copy=False)
+    K = spec.shape[0]
+    out = np.empty((K, h, w), np.float32)
+    buf = np.empty((min(chunk, K),) + fi.shape, np.complex64)
+    for c0 in range(0, K, chunk):
         sp = spec[c0:c0 + chunk]
         prod = np.multiply(fi[None], sp, out=buf[:len(sp)])
         resp = sfft.irfft2(prod, s=(n0, n1), workers=_WORKERS, overwrite_x=True)
-        out.append(resp[:, halo:n0 - halo, halo:n1 - halo])
-    return out
+        out[c0:c0 + len(sp)] = resp[:, o0:o0 + h, o1:o1 + w]
+    return out.reshape(K, h * w)
 
 
-def _responses_direct(patch: np.ndarray, cfg: OrientationConfig, halo: int) -> list[np.ndarray]:
+def _responses_direct(patch: np.ndarray, cfg: OrientationConfig, halo: int) -> np.ndarray:
     """Convolution (flipped kernel, cv2.filter2D is a correlation) of a patch that already
-    carries ``halo`` >= kernel radius wrapped pixels per side: [(A, n0 - 2 halo, n1 - 2 halo)]."""
+    carries ``halo`` >= kernel radius wrapped pixels per side, one cv2.filter2D per kernel (the
+    official way): the signed bank responses R_b, (A, h * w) float32, h = n0 - 2 halo."""
     bank = gabor_bank(cfg)
     h, w = patch.shape[0] - 2 * halo, patch.shape[1] - 2 * halo
     out = np.empty((cfg.num_angles, h, w), np.float32)
     for i, k in enumerate(bank):
         full = cv2.filter2D(patch, cv2.CV_32F, np.ascontiguousarray(k[::-1, ::-1]), borderType=cv2.BORDER_CONSTANT)
         out[i] = full[halo:halo + h, halo:halo + w]
-    return [out]
+    return out.reshape(cfg.num_angles, h * w)
 
 
-def _reduce_block(slices: list[np.ndarray], A: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A signed (h, w) responses R_b (abs taken in place) -> (bin index int32, Var rad^2, sum |R|)."""
-    h, w = slices[0].shape
-    # Exact running argmax without branches: for x >= 0 the float32 bit pattern orders like x,
-    # so key = bits(|R_b|) << 8 | (255 - b) (int64) has its maximum at the first maximal bin.
-    best = np.zeros((h, w), np.int64)
-    key = np.empty((h, w), np.int64)
-    total = np.zeros((h, w), np.float32)
-    for b, rb in enumerate(slices):
-        np.abs(rb, out=rb)
-        np.left_shift(rb.view(np.int32), 8, out=key, dtype=np.int64)
-        key |= 255 - b
-        np.maximum(best, key, out=best)
-        total += rb
-    idx = (255 - (best & 255)).astype(np.int32)
-    dist = np.arange(A)
-    d2 = ((np.minimum(dist, A - dist) * (math.pi / A)) ** 2).astype(np.float32)  # d2[(b - a) mod A]
-    d2 = np.concatenate([d2, d2])
-    base = A - idx
-    var = np.zeros((h, w), np.float32)
-    tmp = np.empty((h, w), np.float32)
-    ii = np.empty((h, w), np.int32)
-    for b, rb in enumerate(slices):  # sum_b |R_b| min{|a - b|, |a - b +- pi|}^2
-        np.add(base, b, out=ii)
-        np.take(d2, ii, out=tmp)
-        tmp *= rb
-        var += tmp
-    with np.errstate(divide="ignore", invalid="ignore"):
-        var /= total
-    return idx, var, total
+@functools.lru_cache(maxsize=8)
+def _dist2_table(A: int) -> np.ndarray:
+    """(A, A) float32 table D[a, b] = min{|a - b|, |a - b +- pi|}^2 (rad^2) for bins a, b."""
+    i = np.arange(A)
+    d = np.abs(i[:, None] - i[None, :])
+    return ((np.minimum(d, A - d) * (math.pi / A)) ** 2).astype(np.float32)
 
 
-def _reduce(chunks: list[np.ndarray], A: int, block_px: int = 32768) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Chunks of (C, h, w) responses covering the A bins -> (bin index, Var, sum |R|), each (h, w).
+def _reduce(stack: np.ndarray, U: np.ndarray | None, A: int,
+            block_px: int = 1024) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel: bin of the largest |R_b|, the paper's Var[a] and sum_b |R_b|.
 
-    Works on row blocks of about ``block_px`` pixels so that the per-slice passes stay in cache.
+    Args:
+        stack: (K, N) float32 basis responses B_k (with ``U``), or (A, N) bank responses R_b
+            (``U`` None), N pixels.
+        U: (A, K) float32 mixing matrix, R_b = sum_k U[b, k] B_k.
+        A: number of bins.
+    Returns:
+        idx (N,) int32 first bin of max |R_b|; Var (N,) float32 rad^2,
+        sum_b |R_b| D[a, b] / sum_b |R_b| (NaN where the sum is 0); total (N,) float32 sum_b |R_b|.
+
+    Pixel blocks of ``block_px`` (cache-sized): R = B^T U^T as a (block, A) matrix (torch.mm),
+    |R| in place, argmax along the contiguous bin axis, and Var as one dot product per pixel of
+    |R| with the gathered table row D[a]; blocks run in ``_WORKERS`` threads (all these
+    calls release the GIL).
     """
-    h, w = chunks[0].shape[1:]
-    rows = max(1, block_px // max(w, 1))
-    idx = np.empty((h, w), np.int32)
-    var = np.empty((h, w), np.float32)
-    total = np.empty((h, w), np.float32)
+    N = stack.shape[1]
+    idx = np.empty(N, np.int32)
+    var = np.empty(N, np.float32)
+    total = np.empty(N, np.float32)
+    table = _dist2_table(A)
+    st = torch.from_numpy(stack)
+    ut = None if U is None else torch.from_numpy(np.ascontiguousarray(U.T))
 
-    def run(y: int) -> None:
-        slices = [c[j, y:y + rows] for c in chunks for j in range(c.shape[0])]
-        idx[y:y + rows], var[y:y + rows], total[y:y + rows] = _reduce_block(slices, A)
+    def run(p: int) -> None:
+        q = min(p + block_px, N)
+        if ut is None:
+            r = np.ascontiguousarray(stack[:, p:q].T)
+        else:
+            r = torch.mm(st[:, p:q].t(), ut).numpy()
+        np.abs(r, out=r)
+        i = np.argmax(r, axis=1)
+        t = np.einsum("ij->i", r)  # 4x faster than r.sum(axis=1) on (block, A) rows
+        v = np.einsum("ij,ij->i", table[i], r)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            var[p:q] = v / t
+        idx[p:q], total[p:q] = i, t
 
-    starts = range(0, h, rows)
-    if _WORKERS > 1 and len(starts) > 1:  # numpy ufuncs release the GIL: row blocks in threads
-        with ThreadPoolExecutor(_WORKERS) as pool:
-            list(pool.map(run, starts))
-    else:
-        for y in starts:
-            run(y)
+    # Always in pool threads, even one: measured on the shared 2-core machine (load ~4), 256
+    # torch.mm calls from the main thread took 0.6-2.4 s (its OpenMP team spins waiting for
+    # descheduled threads) and 0.15 s from pool threads, where each product runs on its caller.
+    with ThreadPoolExecutor(max(1, _WORKERS)) as pool:
+        list(pool.map(run, range(0, N, block_px)))
     return idx, var, total
+
+
+def _tiles(H: int, W: int, depth: int, r: int) -> tuple[int, int]:
+    """Tile side (rows, cols) for an H x W image so that one patch's (depth, th + 2r, tw + 2r)
+    float32 stack stays within ``_STACK_BUDGET`` and no side exceeds ``_TILE``; tiles are split
+    evenly (every axis cut into ceil(H / t) near-equal parts)."""
+    t = max(8, min(_TILE, int(math.isqrt(max(_STACK_BUDGET // (4 * depth), 1))) - 2 * r))
+    ny, nx = -(-H // t), -(-W // t)
+    return -(-H // ny), -(-W // nx)
 
 
 def orientation_map(image: np.ndarray, config: OrientationConfig | None = None,
@@ -427,20 +505,36 @@ def orientation_map(image: np.ndarray, config: OrientationConfig | None = None,
     idx = np.zeros((H, W), np.int32)
     var = np.zeros((H, W), np.float32)
     total = np.zeros((H, W), np.float32)
-    if cfg.method == "fft" and A * H * W * 4 <= _STACK_BUDGET:
-        tiles, src, halo = [(0, 0, H, W)], grey, 0  # one FFT of the image: exactly 'wrap'
+    if cfg.method == "fft":
+        U = _basis(cfg)[0]
+        depth = U.shape[1] if U.shape[1] < A else A
+        U = U if U.shape[1] < A else None
+        if depth * H * W * 4 <= _STACK_BUDGET and _fast_len(H) == H and _fast_len(W) == W:
+            th, tw, n0, n1, src = H, W, H, W, grey  # one FFT of the whole image: exactly 'wrap'
+            off = (0, 0)
+        else:  # wrap-padded tiles of a fast FFT size: the first r rows / cols are the halo
+            th, tw = _tiles(H, W, depth, r)
+            n0, n1 = _fast_len(th + 2 * r), _fast_len(tw + 2 * r)
+            src = np.pad(grey, ((r, n0 - r), (r, n1 - r)), mode="wrap")
+            off = (r, r)
     else:
-        t = max(H, W) if A * H * W * 4 <= _STACK_BUDGET else _TILE
-        tiles = [(y, x, min(t, H - y), min(t, W - x)) for y in range(0, H, t) for x in range(0, W, t)]
-        src, halo = np.pad(grey, r, mode="wrap"), r
-    for y, x, th, tw in tiles:
-        patch = np.ascontiguousarray(src[y:y + th + 2 * halo, x:x + tw + 2 * halo])
-        if cfg.method == "fft":
-            resp = _responses_fft(patch, cfg, halo)
-        else:
-            resp = _responses_direct(patch, cfg, halo)
-        i, v, s = _reduce(resp, A)
-        idx[y:y + th, x:x + tw], var[y:y + th, x:x + tw], total[y:y + th, x:x + tw] = i, v, s
+        U = None
+        th, tw = (H, W) if A * (H + 2 * r) * (W + 2 * r) * 4 <= _STACK_BUDGET else _tiles(H, W, A, r)
+        n0, n1 = th + 2 * r, tw + 2 * r
+        src = np.pad(grey, ((r, n0 - r), (r, n1 - r)), mode="wrap")
+    for y in range(0, H, th):
+        for x in range(0, W, tw):
+            h, w = min(th, H - y), min(tw, W - x)
+            if cfg.method == "fft":
+                patch = np.ascontiguousarray(src[y:y + n0, x:x + n1])
+                stack = _responses_fft(patch, cfg, off, (h, w))
+            else:
+                patch = np.ascontiguousarray(src[y:y + h + 2 * r, x:x + w + 2 * r])
+                stack = _responses_direct(patch, cfg, r)
+            i, v, s = _reduce(stack, U, A)
+            idx[y:y + h, x:x + w] = i.reshape(h, w)
+            var[y:y + h, x:x + w] = v.reshape(h, w)
+            total[y:y + h, x:x + w] = s.reshape(h, w)
     valid = total > cfg.min_response
     if hair is not None:
         valid &= hair

@@ -8,10 +8,14 @@ import time
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from hairlib.head.template import template_head
 from hairlib.synth.collision import BustCollider
-from hairlib.synth.hairstyle import LENGTH_RANGES, HairstyleParams, generate_hairstyle, sample_scalp_roots
+from hairlib.synth.hairstyle import (
+    CURL_PERIOD, CURL_RADIUS, LENGTH_RANGES, WAVE_AMPLITUDE, WAVE_PERIOD, HairstyleParams, generate_hairstyle,
+    sample_scalp_roots, wave_parameters,
+)
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +109,81 @@ def test_curly_curvier_than_straight(styles):
     assert k["curly"] > 3 * k["straight"] and k["wavy"] > 1.5 * k["straight"], k
 
 
+def _local_crossing_deg(a: np.ndarray, radius: float = 0.002, skip: float = 0.01) -> np.ndarray:
+    """Undirected angles (deg) between each segment (past ``skip`` m of arc from its root) and
+    the nearest segment midpoint of another strand within ``radius`` m: how much neighbouring
+    strands cross, the 3D counterpart of a Gabor window's orientation spread."""
+    n, p, _ = a.shape
+    d = np.diff(a, axis=1)
+    seg = np.linalg.norm(d, axis=2)
+    keep = (np.cumsum(seg, 1) - 0.5 * seg > skip).ravel()
+    pts = (0.5 * (a[:, 1:] + a[:, :-1])).reshape(-1, 3)[keep]
+    tan = (d / seg[..., None]).reshape(-1, 3)[keep]
+    ids = np.repeat(np.arange(n), p - 1)[keep]
+    _, j = cKDTree(pts).query(pts, k=12, distance_upper_bound=radius)
+    other = (j < len(pts)) & (ids[np.minimum(j, len(pts) - 1)] != ids[:, None])
+    has = other.any(1)
+    jj = j[np.arange(len(pts)), np.argmax(other, 1)][has]
+    return np.degrees(np.arccos(np.clip(np.abs(np.einsum("nc,nc->n", tan[has], tan[jj])), 0.0, 1.0)))
+
+
+def test_waves_coherent_in_locks(head, styles):
+    """Neighbouring strands wave together: before lock-coherent wave parameters (each strand its
+    own phase with probability 0.7) these medians were 25.8 (wavy) and 59.9 deg (curly), straight
+    4.6; now about 9 and 22 (2000 strands, seed 7)."""
+    k = {}
+    for style in ("wavy", "curly"):
+        a = generate_hairstyle(head, HairstyleParams(style=style, length="medium", num_strands=2000, seed=7))
+        k[style] = float(np.median(_local_crossing_deg(a.as_array().astype(np.float64))))
+    k["straight"] = float(np.median(_local_crossing_deg(styles["straight"])))
+    assert k["straight"] < 7.0 and k["wavy"] < 13.0 and k["curly"] < 32.0, k
+    # jitter off: lock members at least as parallel; straight hair does not depend on it
+    a0 = generate_hairstyle(head, HairstyleParams(style="wavy", length="medium", num_strands=2000, seed=7,
+                                                  wave_jitter=0.0)).as_array().astype(np.float64)
+    assert float(np.median(_local_crossing_deg(a0))) <= k["wavy"] + 0.2
+    s1 = generate_hairstyle(head, HairstyleParams(num_strands=200, seed=3, wave_jitter=0.0)).points
+    s2 = generate_hairstyle(head, HairstyleParams(num_strands=200, seed=3, wave_jitter=0.5)).points
+    assert np.array_equal(s1, s2)
+
+
+def test_wave_parameters_ranges_and_locks():
+    """Per strand uniform over the style's ranges (across seeds), identical within a lock
+    without jitter, and nearly so with it; guides' values smooth over the roots."""
+    rng = np.random.default_rng(0)
+    roots = rng.normal(size=(4000, 3)) * 0.06
+    guide_ids = np.sort(rng.choice(4000, 100, replace=False))
+    guide_of = guide_ids[cKDTree(roots[guide_ids]).query(roots)[1]]
+    length = np.full(4000, 0.2)
+    for style, (arng, prng) in (("wavy", (WAVE_AMPLITUDE, WAVE_PERIOD)), ("curly", (CURL_RADIUS, CURL_PERIOD))):
+        amps, pers, phs = [], [], []
+        for seed in range(40):
+            u = np.random.default_rng(seed).random((3, 4000))
+            amp, per, ph = wave_parameters(style, roots, guide_of, length, 0.1, np.random.default_rng([seed, 1]), u)
+            assert arng[0] <= amp.min() and amp.max() <= arng[1] and prng[0] <= per.min() and per.max() <= prng[1]
+            assert 0.0 <= ph.min() and ph.max() < 2 * np.pi
+            amps.append(amp[guide_ids]), pers.append(per[guide_ids]), phs.append(ph[guide_ids])
+        for vals, (lo, hi) in ((amps, arng), (pers, prng), (phs, (0.0, 2 * np.pi))):
+            q = (np.concatenate(vals) - lo) / (hi - lo)
+            hist = np.histogram(q, bins=5, range=(0, 1))[0] / q.size
+            assert np.abs(hist - 0.2).max() < 0.05, (style, hist)  # uniform marginal over seeds
+        amp0, per0, ph0 = wave_parameters(style, roots, guide_of, length, 0.0, np.random.default_rng(1), u)
+        assert np.array_equal(amp0, amp0[guide_of]) and np.array_equal(ph0, ph0[guide_of])
+        dph = np.angle(np.exp(1j * (ph - ph[guide_of])))
+        drift = 2 * np.pi * length * (1 / per - 1 / per[guide_of])  # phase apart from the guide's by the tip
+        # both members of a pair are jittered (the guide too): std sqrt(2) * wave_jitter = 0.14 rad
+        assert 0.11 < np.std(dph) < 0.17 and 0.11 < np.std(drift) < 0.17, (np.std(dph), np.std(drift))
+        assert np.abs(amp / amp[guide_of] - 1).mean() < 0.06
+        # smooth over the roots: guides 1-2 cm apart have closer phases than random pairs
+        g = roots[guide_ids]
+        dist = np.linalg.norm(g[:, None] - g[None], axis=2)
+        gap = np.abs(np.angle(np.exp(1j * (ph0[guide_ids][:, None] - ph0[guide_ids][None]))))
+        near = (dist > 0.005) & (dist < 0.02)
+        assert gap[near].mean() < 0.6 * gap[dist > 0.15].mean()
+    assert all(np.array_equal(x, y) for x, y in zip(wave_parameters("straight", roots, guide_of, length, 0.1,
+                                                                   np.random.default_rng(0), u),
+                                                  (np.zeros(4000), np.ones(4000), np.zeros(4000))))
+
+
 def test_gravity_and_parting(head, styles):
     a = styles["straight"]
     assert (a[:, -1, 1] < a[:, 0, 1]).mean() > 0.95  # tips hang below roots
@@ -146,6 +225,8 @@ def test_bad_params(head):
         generate_hairstyle(head, HairstyleParams(clumping=1.5))
     with pytest.raises(ValueError, match="num_points"):
         generate_hairstyle(head, HairstyleParams(num_points=1))
+    with pytest.raises(ValueError, match="wave_jitter"):
+        generate_hairstyle(head, HairstyleParams(wave_jitter=-0.1))
     with pytest.raises(ValueError, match="vertices"):
         generate_hairstyle(head, HairstyleParams(num_strands=10), vertices=head.v_template[:100])
 

@@ -313,7 +313,8 @@ def test_synthetic_subject_against_gt_strands(tmp_path: Path):
     12.2 at 64 spp (top-50% confidence: 8.0); the GT smoothed over a Gabor-sized window is
     within 1.3 deg of itself, and a converged (256 spp) view reaches 7.5. These two views at
     64 spp measure 10.6 / 6.6 deg: the bounds below hold that, and say that 10 deg is met on the
-    confident half only. Wavy and curly subjects are far worse (benchmark), see the report.
+    confident half only. Wavy and curly subjects are far worse even with lock-coherent waves
+    (512 px: 22.3 / 35.2 deg, floors 7.2 / 14.3): benchmarks/reports/orientation_synthetic.md.
     """
     from hairlib.io.images import read_image, read_mask
     from hairlib.io.scene import load_scene

@@ -152,6 +152,14 @@ properties:
               minimum: 0
               maximum: 3
               default: 1.0
+            melanin_jitter:
+              description: >
+                Per-strand hair colour variation of the renderer, the standard deviation of the log
+                melanin multiplier of each strand (0 = one uniform colour; 0.3 = x0.74 to x1.35 at one sigma).
+              type: number
+              minimum: 0
+              maximum: 2
+              default: 0.3
             seed:
               description: Generator seed (hairstyle, head shape, lights); added to the global seed.
               type: integer

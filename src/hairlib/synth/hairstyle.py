@@ -10,7 +10,13 @@ Pipeline of :func:`generate_hairstyle` (all metres, in the head model's FLAME fr
      the curl amplitude;
   4. clumping: centre lines pulled towards a guide strand's, increasingly towards the tip;
   5. on a dense copy: waves (planar sinusoid, amplitude 5-8 mm, period 4-8 cm) or curls
-     (helix, radius 4-8 mm, period 1.5-3 cm) and low-frequency noise, faded in from the root;
+     (helix, radius 4-8 mm, period 1.5-3 cm) and low-frequency noise, faded in from the root.
+     Waves are coherent in locks (:func:`wave_parameters`): every strand takes its clump
+     guide's amplitude, period and phase, the guides' values are smooth random fields over
+     the root positions (correlation length ``WAVE_COHERENCE``), and each strand adds a small
+     jitter (``HairstyleParams.wave_jitter``); per strand the values stay uniform over the
+     ranges above. Phases count from an offset per strand (:func:`lock_offsets`) that puts
+     the crests of lock members side by side, not at equal arc lengths from their roots;
   6. cut at the strand's length and arc-length resampled to ``num_points``;
   7. a final collision pass so that no point lies inside the bust (ray-parity checked).
 """
@@ -24,6 +30,7 @@ from typing import Literal
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
+from scipy.special import ndtr, ndtri
 
 from hairlib.head.model import HeadModel
 from hairlib.io.strandset import StrandSet
@@ -37,6 +44,8 @@ ROOT_LIFT = 2e-4  # roots sit this far outside the scalp so inside tests are una
 ROOT_RAMP = 0.006  # the clearance grows from ROOT_LIFT to its full value over this arc length
 GRAVITY = 22.0  # 1/m, rate at which the direction turns towards -y (x 0.6 at the root, x 1.4 at the tip)
 HUG, HUG_RANGE = 12.0, 0.012  # 1/m turn rate towards the surface, metres over which it fades
+WAVE_COHERENCE = 0.05  # metres, correlation length over the scalp of the guides' wave / curl parameters
+_FIELD_FEATURES = 64  # random Fourier features per smooth field
 _CHUNK = 4000
 
 
@@ -53,6 +62,10 @@ class HairstyleParams:
     noise: float = 0.3
     seed: int = 0
     margin: float = 0.0015  # clearance from the bust, metres
+    # per-strand deviation from its lock's wave / curl: std (radians) of the phase offset from
+    # the guide's, and of the phase drift the period jitter adds by the tip (amplitude: relative
+    # std wave_jitter / 2); 0 = lock members wave exactly together
+    wave_jitter: float = 0.1
 
     def validate(self) -> None:
         """Raise ValueError naming the bad field."""
@@ -66,7 +79,7 @@ class HairstyleParams:
             raise ValueError(f"{where}.num_strands: {self.num_strands} not in [1, 1e6]")
         if not 2 <= int(self.num_points) <= 10_000:
             raise ValueError(f"{where}.num_points: {self.num_points} not in [2, 1e4]")
-        for key in ("clumping", "noise"):
+        for key in ("clumping", "noise", "wave_jitter"):
             if not 0.0 <= float(getattr(self, key)) <= 1.0:
                 raise ValueError(f"{where}.{key}: {getattr(self, key)} not in [0, 1]")
         if not 0.0 <= self.margin <= 0.01:
@@ -194,6 +207,76 @@ def sample_scalp_roots(
     return roots, normals, uv, head.scalp_faces[pick]
 
 
+def smooth_fields(points: np.ndarray, rng: np.random.Generator, count: int, length: float = WAVE_COHERENCE,
+                  features: int = _FIELD_FEATURES) -> np.ndarray:
+    """(count, m) independent smooth random fields at (m, 3) ``points`` (metres).
+
+    Random Fourier features z(x) = sqrt(2 / K) sum_k cos(w_k . x + b_k), w_k ~ N(0, I / length^2),
+    b_k ~ U(0, 2 pi): approximately Gaussian with zero mean, unit variance and covariance
+    exp(-|x - x'|^2 / (2 length^2)), so values at points much closer than ``length`` agree.
+    """
+    w = rng.normal(scale=1.0 / length, size=(count, features, 3))
+    b = rng.uniform(0.0, 2 * np.pi, size=(count, features, 1))
+    return np.sqrt(2.0 / features) * np.cos(w @ np.asarray(points, np.float64).T + b).sum(1)
+
+
+def wave_parameters(style: str, roots: np.ndarray, guide_of: np.ndarray, length: np.ndarray, wave_jitter: float,
+                    field_rng: np.random.Generator, jitter_u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-strand wave / curl amplitude (m), period (m) and phase (rad), each (N,), coherent in locks.
+
+    The guides' values are smooth fields of their root positions (:func:`smooth_fields`,
+    mapped through the normal CDF onto the style's ranges, so each is uniform over
+    ``WAVE_AMPLITUDE`` / ``WAVE_PERIOD`` or ``CURL_RADIUS`` / ``CURL_PERIOD``, and the phase over
+    [0, 2 pi)); every strand takes its guide's (``guide_of`` (N,) strand indices) plus a jitter:
+    phase + wave_jitter * e1, period * (1 + wave_jitter * period / (2 pi length) * e2) (a phase
+    drift of std ``wave_jitter`` by the tip, ``length`` (N,) metres), amplitude
+    * (1 + wave_jitter / 2 * e3), clipped to the ranges; e3, e2, e1 = normal quantiles of the
+    rows of the (3, N) uniforms ``jitter_u``. Straight hair: amplitude 0, period 1, phase 0.
+    """
+    n = len(roots)
+    if style == "straight":
+        return np.zeros(n), np.ones(n), np.zeros(n)
+    amp_rng, per_rng = {"wavy": (WAVE_AMPLITUDE, WAVE_PERIOD), "curly": (CURL_RADIUS, CURL_PERIOD)}[style]
+    guides = np.unique(guide_of)
+    u = np.full((3, n), np.nan)
+    u[:, guides] = ndtr(smooth_fields(roots[guides], field_rng, 3))
+    u = u[:, guide_of]
+    e = ndtri(np.clip(jitter_u, 1e-12, 1 - 1e-12))
+    amp = np.clip((amp_rng[0] + (amp_rng[1] - amp_rng[0]) * u[0]) * (1 + 0.5 * wave_jitter * e[0]), *amp_rng)
+    period = per_rng[0] + (per_rng[1] - per_rng[0]) * u[1]
+    period = np.clip(period * (1 + wave_jitter * period / (2 * np.pi * length) * e[1]), *per_rng)
+    phase = np.mod(2 * np.pi * u[2] + wave_jitter * e[2], 2 * np.pi)
+    return amp, period, phase
+
+
+def lock_offsets(lines: np.ndarray, guide_of: np.ndarray, ref: int = GROW_STEPS // 4) -> np.ndarray:
+    """(N,) arc-length offsets (m) that line the waves of a lock up in space.
+
+    For strand i with guide g (``guide_of`` (N,)), the point of i's centre line (``lines``
+    (N, K, 3), metres) nearest to g's point ``ref`` lies at arc s_i on i and s_g on g; the offset
+    is s_i - s_g, so that phases counted from it put crests of lock members side by side
+    rather than at equal distances from roots that sit at different places on the scalp.
+    """
+    n, k, _ = lines.shape
+    out = np.empty(n)
+    for a in range(0, n, _CHUNK):
+        b = min(n, a + _CHUNK)
+        ln = lines[a:b]
+        p = lines[guide_of[a:b], ref][:, None, :]
+        d = np.diff(ln, axis=1)
+        seg2 = np.maximum(np.einsum("mkc,mkc->mk", d, d), 1e-18)
+        t = np.clip(np.einsum("mkc,mkc->mk", p - ln[:, :-1], d) / seg2, 0.0, 1.0)
+        dist2 = np.linalg.norm(ln[:, :-1] + t[..., None] * d - p, axis=2)
+        j = np.argmin(dist2, 1)
+        seg = np.sqrt(seg2)
+        s_i = np.concatenate([np.zeros((b - a, 1)), np.cumsum(seg, 1)], 1)[np.arange(b - a), j] \
+            + t[np.arange(b - a), j] * seg[np.arange(b - a), j]
+        gl = lines[guide_of[a:b]]
+        s_g = np.linalg.norm(np.diff(gl[:, : ref + 1], axis=1), axis=2).sum(1)
+        out[a:b] = s_i - s_g
+    return out
+
+
 def _grow(collider: BustCollider, roots: np.ndarray, d0: np.ndarray, seg: np.ndarray,
           kappa: np.ndarray, clearance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, GROW_STEPS + 1, 3) centre lines of N strands with segment lengths ``seg`` (N,),
@@ -255,14 +338,13 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
     guide_of = guide_ids[cKDTree(roots[guide_ids]).query(roots)[1]]
     length = length + 0.7 * params.clumping * (length[guide_of] - length)
 
-    # curl parameters (clump members share their guide's with probability = clumping)
+    # wave / curl parameters, coherent in locks. The main stream draws 4N numbers here as it
+    # always has (3N are the jitter), so that the rest of a seed's hairstyle, straight hair
+    # entirely, is unchanged; the fields have their own stream.
     style = params.style
-    amp_rng, per_rng = {"wavy": (WAVE_AMPLITUDE, WAVE_PERIOD), "curly": (CURL_RADIUS, CURL_PERIOD),
-                        "straight": ((0.0, 0.0), (1.0, 1.0))}[style]
-    amp, period, phase = rng.uniform(*amp_rng, n), rng.uniform(*per_rng, n), rng.uniform(0, 2 * np.pi, n)
-    share = rng.random(n) < params.clumping
-    for arr in (amp, period, phase):
-        arr[share] = arr[guide_of[share]]
+    jitter_u = rng.random((4, n))[:3]
+    field_rng = np.random.default_rng([int(params.seed), 0x5EED])
+    amp, period, phase = wave_parameters(style, roots, guide_of, length, float(params.wave_jitter), field_rng, jitter_u)
     slope = 2 * np.pi * amp / period
     stretch = np.sqrt(1 + slope**2) if style == "curly" else 1 + (slope**2) / 4
     centre_len = 1.5 * length / stretch  # spare length: cut to ``length`` after curls/clumping
@@ -287,6 +369,8 @@ def generate_hairstyle(head: HeadModel, params: HairstyleParams, vertices: np.nd
     flat = lines[:, 1:].reshape(-1, 3)
     flat[risky] = collider.push_out(flat[risky], need.ravel()[risky])
     lines[:, 1:] = flat.reshape(n, GROW_STEPS, 3)
+    if style != "straight":
+        phase = phase - 2 * np.pi * lock_offsets(lines, guide_of) / period
 
     dense_n = max(2 * npts, 3 * GROW_STEPS)
     noise_amp = 0.0025 * params.noise * rng.uniform(0.5, 1.0, (n, 2))

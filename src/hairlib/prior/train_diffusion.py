@@ -37,8 +37,8 @@ DIFFUSION_PROFILES: dict[str, dict[str, Any]] = {
              "log_every": 5, "num_samples": 2, "sample_steps": 6, "eval_textures": 2, **_OPT, "lr": 1e-3,
              "warmup": 0.9},
     "preview": {"unet": {"model_channels": 32, "channel_mult": (1, 2, 2), "num_blocks": 1, "attn_resolutions": (8,),
-                         "dropout": 0.0}, "batch_size": 16, "steps": 800, "ema_decay": 0.995,
-                "checkpoint_every": 200, "log_every": 10, "num_samples": 4, "sample_steps": 18,
+                         "dropout": 0.0}, "batch_size": 16, "steps": 2400, "ema_decay": 0.995,
+                "checkpoint_every": 400, "log_every": 10, "num_samples": 4, "sample_steps": 18,
                 "eval_textures": 8, **_OPT, "lr": 3e-4, "warmup": 0.98},
     # EDM's DDPM++ CIFAR-10 32x32 network with the paper's optimiser.
     "paper": {"unet": {"model_channels": 128, "channel_mult": (1, 2, 2), "num_blocks": 4, "attn_resolutions": (16,),

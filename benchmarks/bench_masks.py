@@ -15,9 +15,7 @@ wall time depends on the other users' load.
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
+import sys
 import statistics
 import tempfile
 import time
@@ -25,6 +23,9 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import machine_info, write_json  # noqa: E402
 
 
 def _time(fn, repeats: int) -> dict:
@@ -84,13 +85,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"(min {r['wall_min_s'] * 1e3:.1f}), cpu {r['cpu_median_s'] * 1e3:.1f} ms per {args.size} px view")
     import onnxruntime
 
-    res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                      "torch": torch.__version__, "onnxruntime": onnxruntime.__version__,
-                      "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2))
-    return res
+    res["machine"] = machine_info(torch=torch.__version__, onnxruntime=onnxruntime.__version__)
+    return write_json(args.json, res)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ machine wall time depends on the other users' load.
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import os
 import platform
 import resource
@@ -31,6 +31,9 @@ from scipy import ndimage as ndi
 
 from hairlib.preprocess import orientation as O
 from hairlib.preprocess.orientation import OrientationConfig, orientation_map, undirected_angle_error
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import write_json  # noqa: E402
 
 TARGET_S = 0.5
 
@@ -139,10 +142,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{verdict}; load avg (1/5/15 min) before {load_before}, after "
           f"{res['machine']['load_avg_after']} on {os.cpu_count()} cpus ({res['machine']['cpu_model']}); "
           f"peak RSS {res['machine']['peak_rss_mb']:.0f} MB")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2))
-    return res
+    return write_json(args.json, res)
 
 
 if __name__ == "__main__":

@@ -20,10 +20,7 @@ Wall and CPU seconds are given; on a shared machine wall time depends on the oth
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
 import sys
 import tempfile
 import time
@@ -40,6 +37,9 @@ from hairlib.preprocess.orientation import (
 )
 from hairlib.synth.render import MELANIN_JITTER, RGB_SAMPLERS, render_views
 from hairlib.synth.subject import SyntheticSubjectConfig, build_subject, write_subject
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import machine_info, write_json  # noqa: E402
 
 STYLES = ("straight", "wavy", "curly")
 
@@ -127,12 +127,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"GT smoothed 2 px {r['median_gt_smoothed_deg']:.1f}, rotated {r['median_rotated_deg']:.1f}); "
               f"GT on {100 * r['gt_fraction_of_hair']:.0f}% of {r['hair_pixels']} hair px; "
               f"subject {w1 - w0:.0f} s wall / {c1 - c0:.0f} s CPU", flush=True)
-    res["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
-                      "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2))
-    return res
+    res["machine"] = machine_info()
+    return write_json(args.json, res)
 
 
 if __name__ == "__main__":

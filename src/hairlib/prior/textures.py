@@ -248,13 +248,20 @@ def texture_to_strands(Z, mask: np.ndarray, head: HeadModel, vertices: np.ndarra
         raise ValueError(f"prior/textures.py: mask {m.shape} does not match Z {Zn.shape}")
     m = m & g.mask[sl]
     codes = Zn[:, m].T
+    return _decode_rooted(codes, pts[m], face_idx[m], head, vertices, vae, batch)
+
+
+def _decode_rooted(codes, roots: np.ndarray, face_idx: np.ndarray, head: HeadModel, vertices: np.ndarray | None,
+                   vae, batch: int) -> StrandSet:
+    """Decode (N, C) codes with ``vae.decode`` in batches and root them at ``roots`` (world,
+    metres) in the TBN frames of their scalp faces ``face_idx``."""
     p = next(iter(vae.parameters()), None)
     device = p.device if p is not None else torch.device("cpu")
-    local = [vae.decode(torch.as_tensor(codes[a:a + batch], device=device)).float().cpu().numpy()
-             for a in range(0, len(codes), batch)]
+    codes = torch.as_tensor(codes, dtype=torch.float32)
+    local = [vae.decode(codes[a:a + batch].to(device)).float().cpu().numpy() for a in range(0, len(codes), batch)]
     if not local:
         return StrandSet.from_list([])
-    world = unalign_strands(np.concatenate(local, 0), scalp_frames(head, vertices), pts[m], face_idx[m])
+    world = unalign_strands(np.concatenate(local, 0), scalp_frames(head, vertices), roots, face_idx)
     return StrandSet.from_array(world.astype(np.float32))
 
 
@@ -304,15 +311,8 @@ def texture_to_random_strands(Z, mask: np.ndarray, head: HeadModel, vertices: np
     rng = np.random.default_rng(int(seed))
     pick = np.sort(rng.choice(cand, min(int(num_strands), len(cand)), replace=False)) if len(cand) else cand
     codes = full.reshape(full.shape[0], -1)[:, torch.as_tensor(pick)].T.contiguous()
-    p = next(iter(vae.parameters()), None)
-    device = p.device if p is not None else torch.device("cpu")
-    local = [vae.decode(codes[a:a + batch].to(device)).float().cpu().numpy() for a in range(0, len(codes), batch)]
-    if not local:
-        return StrandSet.from_list([])
-    pts = g.points.reshape(-1, 3)[pick]
-    face_idx = g.face_idx.reshape(-1)[pick]
-    world = unalign_strands(np.concatenate(local, 0), scalp_frames(head, vertices), pts, face_idx)
-    return StrandSet.from_array(world.astype(np.float32))
+    return _decode_rooted(codes, g.points.reshape(-1, 3)[pick], g.face_idx.reshape(-1)[pick], head, vertices, vae,
+                          batch)
 
 
 # ----------------------------------------------------------------- dataset

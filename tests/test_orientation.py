@@ -77,6 +77,24 @@ def test_grating_angle_with_noise(deg):
     assert np.median(np.degrees(undirected_angle_error(clean.angle, a))) < 0.5
 
 
+@pytest.mark.parametrize("deg", [15, 30, 60, 120, 150])
+def test_drawn_lines_angle_not_mirrored(deg):
+    """Anti-aliased 1 px lines drawn with cv2.line along (sin a, cos a) at oblique angles (where
+    a mirrored a -> pi - a or swapped-axis convention would show, unlike near-vertical hair):
+    the map gives a, not pi - a or pi / 2 - a."""
+    a = math.radians(deg)
+    d, nrm = np.array([math.sin(a), math.cos(a)]), np.array([-math.cos(a), math.sin(a)])
+    img = np.zeros((96, 96), np.uint8)
+    for k in range(-30, 31):
+        c = np.array([48.0, 48.0]) + 5.0 * k * nrm
+        p0, p1 = np.rint(16 * (c - 150 * d)).astype(int), np.rint(16 * (c + 150 * d)).astype(int)
+        cv2.line(img, tuple(int(v) for v in p0), tuple(int(v) for v in p1), 255, 1, cv2.LINE_AA, shift=4)
+    est = orientation_map(img).angle[24:72, 24:72]
+    assert np.degrees(np.median(undirected_angle_error(est, a))) < 1.0
+    assert np.degrees(np.median(undirected_angle_error(est, math.pi - a))) > 25.0
+    assert np.degrees(np.median(undirected_angle_error(est, math.pi / 2 - a))) > 25.0
+
+
 def test_matches_official_formula_bruteforce():
     """Reference: the official script's steps (scipy convolve mode='wrap' of the DoG image with
     every kernel, argmax, paper's Var with min over three wraps) on a small image."""

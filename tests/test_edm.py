@@ -109,6 +109,15 @@ def test_prior_loss_gradients_reach_Z_only():
     assert D.training  # mode restored
     with pytest.raises(ValueError, match="divisible by 8"):
         prior_loss(D, torch.zeros(4, 100, 100), torch.ones(100, 100, dtype=torch.bool))
+    # with a latent scale s, prior_loss(Z) is the loss of the unscaled denoiser on Z / s
+    D_s = EDMPrecond(net, 0.5, latent_scale=2.5)
+    with torch.no_grad():
+        a = prior_loss(D_s, Z, mask, generator=torch.Generator().manual_seed(3), num_samples=2)
+        b = prior_loss(D, Z / 2.5, mask, generator=torch.Generator().manual_seed(3), num_samples=2)
+    assert float(a) == pytest.approx(float(b), rel=1e-5)
+    assert torch.allclose(D_s.from_diffusion(D_s.to_diffusion(Z)), Z)
+    with pytest.raises(ValueError, match="latent_scale"):
+        EDMPrecond(net, 0.5, latent_scale=0.0)
 
 
 def test_inverse_lr_schedule_values():
@@ -149,13 +158,14 @@ def test_tiny_training_lowers_loss_and_resumes_exactly(tmp_path):
     from hairlib.prior.textures import TextureDataset
 
     npz = _smooth_dataset(tmp_path / "tex.npz", channels=8)
-    over = {"unet": TINY, "steps": 60, "batch_size": 8, "checkpoint_every": 20, "ema_decay": 0.8}
+    over = {"unet": TINY, "steps": 60, "batch_size": 8, "checkpoint_every": 20, "ema_decay": 0.8, "latent_scale": "none"}
     ds = TextureDataset(npz)
     g = torch.Generator().manual_seed(7)
     y, m = ds.batch(np.array([0, 1, 2, 3] * 2), np.array([[0, 0], [3, 5], [7, 7], [1, 2]] * 2))
     sig, noise = torch.tensor([0.05, 0.2, 0.5, 1.0, 0.1, 0.3, 0.8, 2.0]), torch.randn(y.shape, generator=g)
     path = train_diffusion_prior(npz, None, tmp_path / "a", profile="test", device="cpu", overrides=over, evaluate=False, num_threads=1)
     model = load_diffusion(path)
+    assert model.latent_scale == 1.0  # latent_scale "none": the raw codes
     loss = EDMLoss(model.sigma_data)
     base = lambda x, s: edm_coefficients(s, model.sigma_data)[0].reshape(-1, 1, 1, 1) * x  # noqa: E731 - F = 0 at init
     with torch.no_grad():
@@ -172,3 +182,13 @@ def test_tiny_training_lowers_loss_and_resumes_exactly(tmp_path):
     assert all(torch.allclose(sa[k], sb[k], atol=1e-6) for k in sa)
     with pytest.raises(ValueError, match="unknown profile"):
         train_diffusion_prior(npz, None, tmp_path / "c", profile="huge", device="cpu", evaluate=False, num_threads=1)
+    # latent_scale "unit" (the default): codes divided by their on-scalp std, so sd ~ 1
+    path_u = train_diffusion_prior(npz, None, tmp_path / "u", profile="test", device="cpu", evaluate=False,
+                                   num_threads=1, overrides={**over, "steps": 2, "latent_scale": "unit"})
+    unit = load_diffusion(path_u)
+    assert unit.latent_scale == pytest.approx(float(ds.on_scalp_latents().std()), rel=0.05)
+    assert unit.latent_scale != pytest.approx(1.0, abs=0.05)
+    assert unit.sigma_data == pytest.approx(1.0, rel=0.05)
+    with pytest.raises(ValueError, match="latent_scale"):
+        train_diffusion_prior(npz, None, tmp_path / "v", profile="test", device="cpu", evaluate=False,
+                              num_threads=1, overrides={**over, "latent_scale": "per-channel"})

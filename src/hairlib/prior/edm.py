@@ -9,7 +9,13 @@ sample y = Z_LR (64, 32, 32) is noised, x = y + sigma * eps, and denoised by
 
 with sd = sigma_data. L_diff = E[lambda(sigma) ||D(x, sigma) - y||^2], ln sigma ~ N(P_mean,
 P_std^2), lambda(sigma) = (sigma^2 + sd^2) / (sigma sd)^2. Off-scalp texels are masked out of
-the loss. Latents are unitless (the VAE's code space).
+the loss.
+
+Latent scale (as Latent Diffusion's ``scale_factor``): the diffusion works on y = Z / s, the
+VAE codes divided by one scalar s (by default the standard deviation of the on-scalp training
+latents, so that y has unit variance and sd ~ 1). Noise levels sigma are in these scaled
+units; :attr:`EDMPrecond.latent_scale` holds s, and :func:`prior_loss` and the sampler divide
+and multiply by it, so callers pass and get VAE codes.
 """
 
 from __future__ import annotations
@@ -64,16 +70,27 @@ class EDMPrecond(nn.Module):
         sigma_data: sd, stored as a buffer (saved in state_dict).
     """
 
-    def __init__(self, net: nn.Module, sigma_data: float) -> None:
+    def __init__(self, net: nn.Module, sigma_data: float, latent_scale: float = 1.0) -> None:
         super().__init__()
         if not (sigma_data > 0 and math.isfinite(sigma_data)):
             raise ValueError(f"hairlib.prior.edm: sigma_data must be finite and > 0, got {sigma_data}")
+        if not (latent_scale > 0 and math.isfinite(latent_scale)):
+            raise ValueError(f"hairlib.prior.edm: latent_scale must be finite and > 0, got {latent_scale}")
         self.net = net
         self.register_buffer("sigma_data_buf", torch.tensor(float(sigma_data), dtype=torch.float32))
+        self.latent_scale = float(latent_scale)
 
     @property
     def sigma_data(self) -> float:
         return float(self.sigma_data_buf)
+
+    def to_diffusion(self, Z: torch.Tensor) -> torch.Tensor:
+        """VAE codes -> the diffusion's scaled space, Z / s."""
+        return Z / self.latent_scale
+
+    def from_diffusion(self, y: torch.Tensor) -> torch.Tensor:
+        """The diffusion's scaled space -> VAE codes, y s."""
+        return y * self.latent_scale
 
     def forward(self, x: torch.Tensor, sigma: torch.Tensor | float) -> torch.Tensor:
         """D(x, sigma): x (B, C, H, W); sigma a scalar or (B,) noise std (latent units)."""
@@ -170,7 +187,8 @@ def prior_loss(D: EDMPrecond, Z: torch.Tensor, mask, generator: torch.Generator 
 
     Args:
         D: trained EDMPrecond (its weights are not changed and get no gradient).
-        Z: (64, R, R) latent texture (R = 256 in the paper), typically requires_grad.
+        Z: (64, R, R) latent texture in VAE code units (R = 256 in the paper), typically
+            requires_grad; divided by ``D.latent_scale`` before noising.
         mask: (R, R) bool, True on the scalp.
         num_samples: mini-batch of random offsets (s_i, s_j) in [0, factor - 1], each with
             fresh sigma and noise; the loss is averaged (the paper's main text).
@@ -189,6 +207,7 @@ def prior_loss(D: EDMPrecond, Z: torch.Tensor, mask, generator: torch.Generator 
     m = torch.stack([m_full[int(i)::factor, int(j)::factor] for i, j in offs])
     # off-scalp texels are zero, as in the training textures (so they get no gradient)
     y = torch.stack([Z[:, int(i)::factor, int(j)::factor] for i, j in offs]) * m[:, None].to(Z.dtype)
+    y = D.to_diffusion(y)
     loss = EDMLoss(D.sigma_data, P_mean, P_std)
     with frozen(D):
         return loss(D, y, m, generator=generator)

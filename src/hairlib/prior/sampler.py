@@ -114,7 +114,8 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
                       seed: int = 0, S_churn: float = 0.0, device="cpu", num_strands: int = 1024) -> list:
     """Sample ``n`` Z_LR (C, 32, 32) and decode each into a ``num_strands``-strand hairstyle.
 
-    Texel (q, r) of a sample sits at texel (s_i + 8q, s_j + 8r) of the 256 x 256 scalp grid
+    Samples are drawn in the diffusion's scaled space and multiplied by ``model.latent_scale``
+    (1 for a plain denoiser) into VAE codes. Texel (q, r) of a sample sits at texel (s_i + 8q, s_j + 8r) of the 256 x 256 scalp grid
     for ``offset`` (s_i, s_j); strands are rooted at ``num_strands`` random on-scalp texels of
     that grid, their codes interpolated from the sample's on-scalp texels
     (:func:`hairlib.prior.textures.texture_to_random_strands`; the template scalp covers ~43%
@@ -132,6 +133,7 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
     gen = torch.Generator().manual_seed(int(seed))
     z = edm_sampler(model, (int(n), int(in_channels), 32, 32), num_steps=num_steps, S_churn=S_churn,
                     generator=gen, device=device).cpu()
+    z = z * float(getattr(model, "latent_scale", 1.0))  # the diffusion's scaled space -> VAE codes
     result = []
     for k in range(int(n)):
         hs = texture_to_random_strands(z[k], np.ones(z.shape[-2:], bool), head, vertices, vae, num_strands=num_strands,

@@ -7,6 +7,14 @@ Outputs under ``out_dir``: ``diffusion.pt`` (EMA weights, config, sigma_data),
 Optimiser (supplement): AdamW, lr 1e-4, betas (0.95, 0.999), eps 1e-6, weight decay 1e-3;
 inverse-decay schedule lr = base (1 + step / inv_gamma)^-power (1 - warmup^(step + 1)) with
 inv_gamma 20000, power 1, warmup 0.99 (k-diffusion's InverseLR); EMA of the weights.
+
+Latent scale (config key ``latent_scale``): "unit" (default) divides the VAE codes by the
+standard deviation s of the on-scalp training latents before the diffusion sees them, as
+Latent Diffusion scales its latents to unit variance; sd is then estimated on the scaled
+codes (~1) and every sigma -- the sampler's, the held-out buckets, the denoising gain at
+sigma = 0.5 -- is in scaled units (sigma = 0.5 is noise of half the data's spread whatever
+the VAE's code scale; the report also gives s, so sigma s is the same noise in code units).
+"none" trains on the raw codes (s = 1), the paper's wording.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ from hairlib.prior.unet import UNet, UNetConfig
 log = logging.getLogger(__name__)
 
 _OPT = {"lr": 1e-4, "betas": (0.95, 0.999), "eps": 1e-6, "weight_decay": 1e-3,
-        "inv_gamma": 20000.0, "power": 1.0, "warmup": 0.99}
+        "inv_gamma": 20000.0, "power": 1.0, "warmup": 0.99, "latent_scale": "unit"}
 #: Sizes per profile (the lead moves this into hairlib.profiles).
 DIFFUSION_PROFILES: dict[str, dict[str, Any]] = {
     "test": {"unet": {"model_channels": 16, "channel_mult": (1, 2), "num_blocks": 1, "attn_resolutions": (16,),
@@ -97,10 +105,20 @@ def split_textures(ds: TextureDataset) -> tuple[np.ndarray, np.ndarray]:
     return train, (np.flatnonzero(held) if n_out else train)
 
 
-def build_model(cfg: dict[str, Any], sigma_data: float, in_channels: int) -> EDMPrecond:
+def build_model(cfg: dict[str, Any], sigma_data: float, in_channels: int, latent_scale: float = 1.0) -> EDMPrecond:
     """EDMPrecond(UNet) of the config's sizes for (C, 32, 32) inputs."""
     ucfg = UNetConfig(in_channels=in_channels, resolution=32, **cfg["unet"])
-    return EDMPrecond(UNet(ucfg), sigma_data)
+    return EDMPrecond(UNet(ucfg), sigma_data, latent_scale)
+
+
+def latent_scale_of(cfg: dict[str, Any], on_scalp: np.ndarray) -> float:
+    """s for config key ``diffusion.latent_scale``: "unit" = std of the on-scalp codes, "none" = 1."""
+    mode = cfg.get("latent_scale", "unit")
+    if mode == "none":
+        return 1.0
+    if mode == "unit":
+        return estimate_sigma_data(on_scalp)
+    raise ValueError(f"config key 'diffusion.latent_scale': {mode!r}; choose 'unit' or 'none'")
 
 
 def load_diffusion(path: str | Path, device: str | torch.device = "cpu") -> EDMPrecond:
@@ -113,7 +131,8 @@ def load_diffusion(path: str | Path, device: str | torch.device = "cpu") -> EDMP
     for k in ("model", "config", "sigma_data", "in_channels"):
         if k not in state:
             raise ValueError(f"{path}: diffusion prior lacks key {k!r}")
-    model = build_model(state["config"], float(state["sigma_data"]), int(state["in_channels"]))
+    model = build_model(state["config"], float(state["sigma_data"]), int(state["in_channels"]),
+                        float(state.get("latent_scale", 1.0)))
     model.load_state_dict(state["model"])
     return model.to(device).eval()
 
@@ -145,9 +164,12 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
     train_ids, held_ids = split_textures(ds)
     vals = ds.on_scalp_latents(train_ids)
     pick = np.random.default_rng(seed).choice(len(vals), min(len(vals), 200_000), replace=False)
-    sigma_data = estimate_sigma_data(vals[pick])
+    scale = latent_scale_of(cfg, vals[pick])
+    sigma_data = estimate_sigma_data(vals[pick] / scale)
+    log.info("diffusion prior: latent scale s = %.4g (%s), sigma_data = %.4g in scaled units", scale,
+             cfg.get("latent_scale", "unit"), sigma_data)
     torch.manual_seed(seed)
-    model = build_model(cfg, sigma_data, ds.latents.shape[1]).to(dev)
+    model = build_model(cfg, sigma_data, ds.latents.shape[1], scale).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg["lr"], betas=tuple(cfg["betas"]), eps=cfg["eps"],
                             weight_decay=cfg["weight_decay"])
     sched = InverseLR(opt, cfg["inv_gamma"], cfg["power"], cfg["warmup"])
@@ -173,7 +195,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
         tex = train_ids[torch.randint(len(train_ids), (cfg["batch_size"],), generator=gen).numpy()]
         offs = torch.randint(0, 8, (cfg["batch_size"], 2), generator=gen).numpy()
         y, m = ds.batch(tex, offs)
-        loss = loss_fn(model, y.to(dev), m.to(dev), generator=gen)
+        loss = loss_fn(model, model.to_diffusion(y.to(dev)), m.to(dev), generator=gen)
         guard.check(step + 1, {"total": loss})
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -197,7 +219,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
     ema.copy_to(final)
     final.eval()
     path = out / "diffusion.pt"
-    atomic_torch_save({"model": final.state_dict(), "config": cfg, "sigma_data": sigma_data,
+    atomic_torch_save({"model": final.state_dict(), "config": cfg, "sigma_data": sigma_data, "latent_scale": scale,
                        "in_channels": int(ds.latents.shape[1]), "step": step, "seed": seed,
                        "textures": str(textures_npz), "vae": str(vae_path) if vae_path else None}, path)
     if evaluate:
@@ -248,6 +270,7 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
     tex = held_ids[torch.randint(len(held_ids), (n_eval,), generator=gen).numpy()]
     offs = torch.randint(0, 8, (n_eval, 2), generator=gen).numpy()
     y, m = (t.to(dev) for t in ds.batch(tex, offs))
+    y = model.to_diffusion(y)  # every sigma below is in the diffusion's (scaled) units
     sd = model.sigma_data
     loss = EDMLoss(sd)
     skip_only = lambda x, s: edm_coefficients(s, sd)[0].reshape(-1, 1, 1, 1).to(x) * x  # noqa: E731
@@ -297,6 +320,8 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
             fh.write(f"{sec},\"{name}\",{val:.6g},{ref if isinstance(ref, str) else f'{ref:.6g}'}\n")
     same = " (held-out = training: a single hairstyle)" if np.array_equal(held_ids, train_ids) else ""
     md = [f"# Diffusion prior evaluation ({cfg['profile']} profile)", "",
+          f"latent scale s {model.latent_scale:.4g} (codes / s are diffused; sigma in those units, "
+          f"sigma = 0.5 is {0.5 * model.latent_scale:.3g} in code units); "
           f"sigma_data {sd:.4g}; {len(train_ids)} training / {len(held_ids)} held-out textures{same}; "
           f"{n_eval} held-out Z_LR; reference column = F = 0 baseline (D = c_skip x) for losses, "
           "training hairstyles for realism.", "", "| section | metric | value | reference |", "|---|---|---|---|"]

@@ -5,8 +5,8 @@ config, dataset SHA-256, timings), ``checkpoints/vae/ckpt_step{N}.pt``, ``curves
 ``reports/vae_eval.{csv,md}`` (held-out errors per style).
 
 Optimiser: Adam with cosine annealing of the learning rate. The ``paper`` profile is the
-paper's verbatim (1e-4 -> 1e-5); ``test`` and ``preview`` start at 1e-3 (-> 1e-5) so that
-their few thousand CPU steps converge (``test`` also clips the gradient norm). Held-out strands are
+paper's verbatim (1e-4 -> 1e-5); ``test`` starts at 1e-3 and ``preview`` at 2e-3 (-> 1e-5) so
+that their few thousand CPU steps converge (``test`` also clips the gradient norm). Held-out strands are
 those of every ``holdout_every``-th hairstyle (never seen in training).
 """
 
@@ -44,10 +44,14 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
     "preview": {
         "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
         "model": {"enc_block": "basic", "enc_layers": [1, 1, 1, 1], "enc_widths": [16, 32, 64, 128],
-                  "dec_layers": 4, "dec_width": 64},
-        # 6000 steps of 128: held-out 3.7 mm mean (3000 steps: 5.0 mm); clipping the gradient
-        # norm at 10 slowed the early steps ~10x, and lr 3e-3 diverged (measured, 2-core CPU)
-        "steps": 6000, "batch": 128, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 500, "keep": 2,
+                  "dec_layers": 4, "dec_width": 64, "enc_norm": "none"},
+        # Measured on the preview data (held-out mean point error straight / wavy / curly, mm),
+        # encoder without normalisation: 6000 x 128 steps 2.4 / 3.5 / 4.4; 12000 x 64 (the same
+        # compute) 1.5 / 2.6 / 3.1; 24000 x 32 1.8 / 2.8 / 3.4; 18000 x 64 1.2 / 2.0 / 2.6;
+        # 12000 x 64 at lr 2e-3 1.4 / 2.4 / 2.9 (BatchNorm, 6000 x 128: 3.3 / 4.1 / 4.6, and lr 3e-3
+        # diverged). Clipping the gradient norm at 10 slowed the early steps ~10x. 16000 steps
+        # take ~9.5 min at ~28 it/s on the idle 2-core CPU.
+        "steps": 16000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.

@@ -2,8 +2,9 @@
 
 * E: a 1D ResNet over the L = 100 points (ResNet-50 topology -- bottleneck blocks
   [3, 4, 6, 3] -- in the ``paper`` profile, basic blocks in ``preview``/``test``; BatchNorm
-  as in ResNet, with running statistics in eval mode so that a trained encoder codes each
-  strand independently of its batch). Its input has 6 channels: the points p_l and the
+  as in ResNet in ``paper`` and ``test``, with running statistics in eval mode so that a
+  trained encoder codes each strand independently of its batch; no normalisation in
+  ``preview``, see :data:`_NORM`). Its input has 6 channels: the points p_l and the
   offsets d_l scaled by (L - 1) (zero-padded at the tip). The last feature map is flattened
   (``enc_pool="flatten"``), not averaged, so that the code keeps where along the strand each
   feature is. Output: z_mu and z_logsigma (log of z_sigma) in R^64.
@@ -47,7 +48,11 @@ DEFAULT_MODEL: dict[str, Any] = {
 #: Encoder normalisation layers. "batch" (ResNet's own; running statistics in eval mode, so a
 #: strand's code never depends on its batch after training) keeps each strand's amplitude --
 #: its length -- which "group" normalises away at every layer (measured: 6.8 mm vs 12 mm
-#: held-out error after 800 steps).
+#: held-out error after 800 steps). "none" (residual blocks without normalisation) is the
+#: preview encoder: with 4 blocks it trains stably, and it drops the noise of per-batch
+#: statistics, which capped BatchNorm's training accuracy (measured on the preview data, 6000
+#: steps of 128: held-out 2.4 / 3.5 / 4.4 mm straight / wavy / curly against 3.3 / 4.1 / 4.6
+#: with BatchNorm, whose reconstructions in training mode were 7.0 mm against 4.0 in eval mode).
 _NORM = {"batch": lambda c: nn.BatchNorm1d(c), "group": lambda c: nn.GroupNorm(min(8, c), c),
          "none": lambda c: nn.Identity()}
 

@@ -93,7 +93,7 @@ class EDMPrecond(nn.Module):
         return y * self.latent_scale
 
     def forward(self, x: torch.Tensor, sigma: torch.Tensor | float) -> torch.Tensor:
-        """D(x, sigma): x (B, C, H, W); sigma a scalar or (B,) noise std (latent units)."""
+        """D(x, sigma): x (B, C, H, W) scaled codes (:meth:`to_diffusion`); sigma a scalar or (B,) noise std, same units."""
         if x.ndim != 4:
             raise ValueError(f"hairlib.prior.edm: EDMPrecond expects x (B, C, H, W), got {tuple(x.shape)}")
         sigma = torch.as_tensor(sigma, dtype=torch.float32, device=x.device).reshape(-1)

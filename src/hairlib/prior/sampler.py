@@ -115,9 +115,10 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
     """Sample ``n`` Z_LR (C, 32, 32) and decode each into a ``num_strands``-strand hairstyle.
 
     Samples are drawn in the diffusion's scaled space and multiplied by ``model.latent_scale``
-    (1 for a plain denoiser) into VAE codes. Texel (q, r) of a sample sits at texel (s_i + 8q, s_j + 8r) of the 256 x 256 scalp grid
-    for ``offset`` (s_i, s_j); strands are rooted at ``num_strands`` random on-scalp texels of
-    that grid, their codes interpolated from the sample's on-scalp texels
+    (1 for a plain denoiser) into VAE codes. Texel (q, r) of a sample sits at texel
+    (s_i + 8q, s_j + 8r) of the 256 x 256 scalp grid for ``offset`` (s_i, s_j); strands are
+    rooted at ``num_strands`` random on-scalp texels of that grid, their codes interpolated
+    from the sample's on-scalp texels
     (:func:`hairlib.prior.textures.texture_to_random_strands`; the template scalp covers ~43%
     of the UV square, ~443 of the 1024 LR texels). Writes ``sample_{k:03d}.hair`` and
     ``sample_{k:03d}.png`` (front and side line plots) into ``out_dir``.

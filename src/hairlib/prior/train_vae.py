@@ -50,7 +50,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         # compute) 1.5 / 2.6 / 3.1; 24000 x 32 1.8 / 2.8 / 3.4; 18000 x 64 1.2 / 2.0 / 2.6;
         # 12000 x 64 at lr 2e-3 1.4 / 2.4 / 2.9 (BatchNorm, 6000 x 128: 3.3 / 4.1 / 4.6, and lr 3e-3
         # diverged). Clipping the gradient norm at 10 slowed the early steps ~10x. 16000 steps
-        # take ~9.5 min at ~28 it/s on the idle 2-core CPU.
+        # took 528 s (~30 it/s, 2 threads) on the idle 2-core CPU.
         "steps": 16000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },

@@ -36,7 +36,7 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
     cfg = VAE_PROFILES[profile]
     torch.manual_seed(0)
     model = StrandVAE(cfg["model"]).to(device).train()
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
+    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=device.type in ("cpu", "cuda"))  # as train_vae
     x = _batch(int(cfg["batch"]), np.random.default_rng(0)).to(device)
 
     def step() -> float:

@@ -150,3 +150,20 @@ def test_procedural_dataset_small(tmp_path):
     assert np.all(data["strands"][:, 0] == 0)
     # strands leave the scalp outwards: the local normal coordinate grows from the root
     assert np.median(data["strands"][:, 3, 2]) > 0
+
+
+def test_lr_schedule_warmup_then_cosine():
+    from hairlib.prior.train_vae import _lr_factor
+
+    f = _lr_factor(100, 10, 2e-3, 1e-5)
+    lrs = np.array([2e-3 * f(t) for t in range(101)])
+    assert lrs[0] == pytest.approx(2e-4, rel=1e-3)  # (t + 1) / warmup of the cosine value at t = 0
+    assert np.all(np.diff(lrs[:10]) > 0)  # rising during the warm-up
+    assert lrs[9] == pytest.approx(1e-5 + (2e-3 - 1e-5) * 0.5 * (1 + np.cos(np.pi * 9 / 100)), rel=1e-6)
+    assert np.all(np.diff(lrs[10:]) < 0) and lrs[100] == pytest.approx(1e-5, rel=1e-6)
+    g = _lr_factor(100, 0, 2e-3, 1e-5)  # no warm-up: plain cosine annealing from lr
+    assert g(0) == pytest.approx(1.0) and 2e-3 * g(50) == pytest.approx(0.5 * (2e-3 + 1e-5), rel=1e-6)
+    h = _lr_factor(100, 0, 2e-3, 1e-5, decay_frac=0.4)  # held for 60 steps, then cosine to lr_min
+    assert h(0) == h(60) == pytest.approx(1.0) and 2e-3 * h(80) == pytest.approx(0.5 * (2e-3 + 1e-5), rel=1e-6)
+    assert 2e-3 * h(100) == pytest.approx(1e-5, rel=1e-6)
+

@@ -4,9 +4,12 @@ Layout under ``out_dir``: ``strand_vae.pt`` (final weights, model config, resolv
 config, dataset SHA-256, timings), ``checkpoints/vae/ckpt_step{N}.pt``, ``curves/vae.{csv,png}``,
 ``reports/vae_eval.{csv,md}`` (held-out errors per style).
 
-Optimiser: Adam with cosine annealing of the learning rate. The ``paper`` profile is the
-paper's verbatim (1e-4 -> 1e-5); ``test`` starts at 1e-3 and ``preview`` at 2e-3 (-> 1e-5) so
-that their few thousand CPU steps converge (``test`` also clips the gradient norm). Held-out strands are
+Optimiser: Adam (fused) with cosine annealing of the learning rate (profile keys ``lr``,
+``lr_min``; ``warmup`` linear warm-up steps; ``decay_frac``, the share of the run the cosine spans
+after a constant phase; ``enc_lr_mult``, the encoder's rate over the decoder's). The ``paper``
+profile is the paper's verbatim (1e-4 -> 1e-5); ``test`` starts at 1e-3 and ``preview`` at 2e-3
+(-> 1e-5, after 500 warm-up steps) so that their few thousand CPU steps converge (``test`` also
+clips the gradient norm). Held-out strands are
 those of every ``holdout_every``-th hairstyle (never seen in training).
 """
 
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -38,20 +42,26 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
     "test": {
         "dataset": {"num_hairstyles": 9, "strands_per_hairstyle": 40},
         "model": {"enc_block": "basic", "enc_layers": [1, 1], "enc_widths": [16, 32], "dec_layers": 3, "dec_width": 32},
-        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "grad_clip": 10.0, "ckpt_every": 20, "keep": 2,
+        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "warmup": 0, "decay_frac": 1.0, "enc_lr_mult": 1.0,
+        "grad_clip": 10.0, "ckpt_every": 20, "keep": 2,
         "holdout_every": 3, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     "preview": {
         "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
-        "model": {"enc_block": "basic", "enc_layers": [1, 1, 1, 1], "enc_widths": [16, 32, 64, 128],
+        "model": {"enc_block": "basic", "enc_layers": [1, 1, 1], "enc_widths": [16, 32, 64],
                   "dec_layers": 4, "dec_width": 64, "enc_norm": "none"},
-        # Measured on the preview data (held-out mean point error straight / wavy / curly, mm),
-        # encoder without normalisation: 6000 x 128 steps 2.4 / 3.5 / 4.4; 12000 x 64 (the same
-        # compute) 1.5 / 2.6 / 3.1; 24000 x 32 1.8 / 2.8 / 3.4; 18000 x 64 1.2 / 2.0 / 2.6;
-        # 12000 x 64 at lr 2e-3 1.4 / 2.4 / 2.9 (BatchNorm, 6000 x 128: 3.3 / 4.1 / 4.6, and lr 3e-3
-        # diverged). Clipping the gradient norm at 10 slowed the early steps ~10x. 16000 steps
-        # took 528 s (~30 it/s, 2 threads) on the idle 2-core CPU.
-        "steps": 16000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 1000, "keep": 2,
+        # Measured on the preview data (held-out mean point error straight / wavy / curly, mm; full
+        # sweep in benchmarks/reports/vae_preview_sweep.md). 4-stage encoder [16, 32, 64, 128], no
+        # normalisation: 6000 x 128 steps 2.4 / 3.5 / 4.4; 12000 x 64 (the same compute) 1.5 / 2.6 /
+        # 3.1; 24000 x 32 1.8 / 2.8 / 3.4; 16000 x 64 at lr 2e-3 1.20 / 2.04 / 2.60 (BatchNorm, 6000
+        # x 128: 3.3 / 4.1 / 4.6; lr 3e-3 diverged; clipping the gradient norm at 10 slowed the
+        # early steps ~10x). Its last stage (13 positions) aliased long strands' waves: this
+        # 3-stage encoder flattens 25 positions, runs 36 against 29 it/s and gave, 8000 steps,
+        # 1.76 / 2.71 / 3.41 against 2.07 / 3.13 / 3.92; 16000 steps 1.12 / 2.01 / 2.53 (491 s,
+        # 2 threads, idle); 18000 steps 1.02 / 1.89 / 2.42 (one thread beside another run). A
+        # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447.
+        "steps": 18000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "warmup": 500, "decay_frac": 1.0,
+        "enc_lr_mult": 1.0, "grad_clip": None, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.
@@ -59,7 +69,8 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 10000},
         "model": {"enc_block": "bottleneck", "enc_layers": [3, 4, 6, 3], "enc_widths": [64, 128, 256, 512],
                   "dec_layers": 8, "dec_width": 256},
-        "steps": 300_000, "batch": 512, "lr": 1e-4, "lr_min": 1e-5, "grad_clip": None, "ckpt_every": 5000, "keep": 3,
+        "steps": 300_000, "batch": 512, "lr": 1e-4, "lr_min": 1e-5, "warmup": 0, "decay_frac": 1.0,
+        "enc_lr_mult": 1.0, "grad_clip": None, "ckpt_every": 5000, "keep": 3,
         "holdout_every": 20, "augment": asdict(AugmentConfig()), "aug_prob": 1.0,
     },
 }
@@ -131,6 +142,19 @@ def _markdown(df: pd.DataFrame) -> str:
 
 
 # -------------------------------------------------------------------- train
+def _lr_factor(steps: int, warmup: int, lr: float, lr_min: float, decay_frac: float = 1.0):
+    """LambdaLR factor: linear warm-up over ``warmup`` steps, the learning rate ``lr`` held until the last
+    ``decay_frac`` of the ``steps``, then cosine annealing lr -> lr_min at ``steps`` (decay_frac = 1:
+    plain cosine annealing over the whole run)."""
+    t0 = steps * (1.0 - min(max(decay_frac, 0.0), 1.0))
+
+    def factor(t: int) -> float:
+        u = min(max(t - t0, 0.0) / max(steps - t0, 1e-9), 1.0)
+        cos = lr_min + (lr - lr_min) * 0.5 * (1.0 + math.cos(math.pi * u))
+        return (cos / lr) * (min(1.0, (t + 1) / warmup) if warmup > 0 else 1.0)
+    return factor
+
+
 def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: str, device: str = "auto", seed: int = 0,
                      resume: bool = True, with_curvature: bool = True,
                      overrides: dict[str, Any] | None = None) -> Path:
@@ -167,8 +191,13 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
     np.random.seed(seed)
     rng = np.random.default_rng(seed)
     model = StrandVAE({**cfg["model"], "num_points": train.shape[1]}).to(dev)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"])
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=int(cfg["steps"]), eta_min=cfg["lr_min"])
+    # fused Adam (one kernel over all parameters; ~4 % faster steps on the 2-core CPU, same update)
+    groups = [{"params": model.encoder.parameters(), "lr": cfg["lr"] * cfg["enc_lr_mult"]},
+              {"params": model.decoder.parameters(), "lr": cfg["lr"]}]
+    opt = torch.optim.Adam(groups, lr=cfg["lr"], fused=dev.type in ("cpu", "cuda"))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(int(cfg["steps"]), int(cfg["warmup"]),
+                                                              float(cfg["lr"]), float(cfg["lr_min"]),
+                                                              float(cfg["decay_frac"])))
     ckpt = CheckpointManager(out_dir / "checkpoints" / "vae", cfg["ckpt_every"], cfg["keep"])
     guard = LossGuard(checkpoints=ckpt)
     start, wall_done, cpu_done = 0, 0.0, 0.0
@@ -204,7 +233,7 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
         if cfg["grad_clip"]:
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg["grad_clip"])
         opt.step()
-        lr = opt.param_groups[0]["lr"]
+        lr = opt.param_groups[-1]["lr"]  # the base rate (the decoder's)
         sched.step()
         done = step + 1
         if done % max(1, min(every_log, 50)) == 0 or done == steps:

@@ -7,7 +7,11 @@
   ``preview``, see :data:`_NORM`). Its input has 6 channels: the points p_l and the
   offsets d_l scaled by (L - 1) (zero-padded at the tip). The last feature map is flattened
   (``enc_pool="flatten"``), not averaged, so that the code keeps where along the strand each
-  feature is. Output: z_mu and z_logsigma (log of z_sigma) in R^64.
+  feature is. The ``preview`` encoder has three stages (two stride-2 steps), so it flattens a
+  map of 25 positions: a fourth stage (13 positions, one per ~8 points) aliases the waves of
+  long strands, whose 4-8 cm period spans 9-18 points, and the encoder then shrinks their
+  amplitude (see the profile's comment in ``train_vae``). Output: z_mu and z_logsigma (log of
+  z_sigma) in R^64.
 * G: a modulated SIREN (Mehta et al. 2021, as in Neural Strands): a modulator MLP on z
   gives per-layer modulations alpha_k; a synthesis SIREN maps the normalised offset index
   x_l = l / (L - 1) (l = 0 .. L - 2) to the offset d_l; points p_1 = 0, p_l = sum_{j<l} d_j.
@@ -49,7 +53,8 @@ DEFAULT_MODEL: dict[str, Any] = {
 #: strand's code never depends on its batch after training) keeps each strand's amplitude --
 #: its length -- which "group" normalises away at every layer (measured: 6.8 mm vs 12 mm
 #: held-out error after 800 steps). "none" (residual blocks without normalisation) is the
-#: preview encoder: with 4 blocks it trains stably, and it drops the noise of per-batch
+#: preview encoder: with 3-4 blocks of 16-128 channels it trains stably (wider ones diverged or
+#: trained worse), and it drops the noise of per-batch
 #: statistics, which capped BatchNorm's training accuracy (measured on the preview data, 6000
 #: steps of 128: held-out 2.4 / 3.5 / 4.4 mm straight / wavy / curly against 3.3 / 4.1 / 4.6
 #: with BatchNorm, whose reconstructions in training mode were 7.0 mm against 4.0 in eval mode).

@@ -42,7 +42,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
     "test": {
         "dataset": {"num_hairstyles": 9, "strands_per_hairstyle": 40},
         "model": {"enc_block": "basic", "enc_layers": [1, 1], "enc_widths": [16, 32], "dec_layers": 3, "dec_width": 32},
-        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "warmup": 0, "decay_frac": 1.0, "enc_lr_mult": 1.0,
+        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "warmup": 10, "decay_frac": 1.0, "enc_lr_mult": 1.0,
         "grad_clip": 10.0, "ckpt_every": 20, "keep": 2,
         "holdout_every": 3, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },

@@ -19,6 +19,7 @@ import json
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -142,7 +143,7 @@ def _markdown(df: pd.DataFrame) -> str:
 
 
 # -------------------------------------------------------------------- train
-def _lr_factor(steps: int, warmup: int, lr: float, lr_min: float, decay_frac: float = 1.0):
+def _lr_factor(steps: int, warmup: int, lr: float, lr_min: float, decay_frac: float = 1.0) -> Callable[[int], float]:
     """LambdaLR factor: linear warm-up over ``warmup`` steps, the learning rate ``lr`` held until the last
     ``decay_frac`` of the ``steps``, then cosine annealing lr -> lr_min at ``steps`` (decay_frac = 1:
     plain cosine annealing over the whole run)."""
@@ -191,7 +192,7 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
     np.random.seed(seed)
     rng = np.random.default_rng(seed)
     model = StrandVAE({**cfg["model"], "num_points": train.shape[1]}).to(dev)
-    # fused Adam (one kernel over all parameters; ~4 % faster steps on the 2-core CPU, same update)
+    # fused Adam (one kernel per parameter group; ~4 % faster steps on the 2-core CPU, same update)
     groups = [{"params": model.encoder.parameters(), "lr": cfg["lr"] * cfg["enc_lr_mult"]},
               {"params": model.decoder.parameters(), "lr": cfg["lr"]}]
     opt = torch.optim.Adam(groups, lr=cfg["lr"], fused=dev.type in ("cpu", "cuda"))

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from hairlib.device import resolve_device
-from hairlib.prior.train_vae import VAE_PROFILES
+from hairlib.prior.train_vae import VAE_PROFILES, make_optimizer
 from hairlib.prior.vae import StrandVAE
 
 
@@ -36,7 +36,7 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
     cfg = VAE_PROFILES[profile]
     torch.manual_seed(0)
     model = StrandVAE(cfg["model"]).to(device).train()
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], fused=device.type in ("cpu", "cuda"))  # as train_vae
+    opt = make_optimizer(model, cfg, device)  # the optimiser train_strand_vae uses
     x = _batch(int(cfg["batch"]), np.random.default_rng(0)).to(device)
 
     def step() -> float:

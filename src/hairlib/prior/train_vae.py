@@ -156,6 +156,16 @@ def _lr_factor(steps: int, warmup: int, lr: float, lr_min: float, decay_frac: fl
     return factor
 
 
+def make_optimizer(model: StrandVAE, cfg: dict[str, Any], device: torch.device) -> torch.optim.Adam:
+    """Adam over the encoder (lr x ``enc_lr_mult``) and decoder (lr) groups of a profile ``cfg``.
+
+    Fused (one kernel per parameter group; ~4 % faster steps on the 2-core CPU, same update) on CPU and CUDA.
+    """
+    groups = [{"params": model.encoder.parameters(), "lr": cfg["lr"] * cfg["enc_lr_mult"]},
+              {"params": model.decoder.parameters(), "lr": cfg["lr"]}]
+    return torch.optim.Adam(groups, lr=cfg["lr"], fused=device.type in ("cpu", "cuda"))
+
+
 def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: str, device: str = "auto", seed: int = 0,
                      resume: bool = True, with_curvature: bool = True,
                      overrides: dict[str, Any] | None = None) -> Path:
@@ -192,10 +202,7 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
     np.random.seed(seed)
     rng = np.random.default_rng(seed)
     model = StrandVAE({**cfg["model"], "num_points": train.shape[1]}).to(dev)
-    # fused Adam (one kernel per parameter group; ~4 % faster steps on the 2-core CPU, same update)
-    groups = [{"params": model.encoder.parameters(), "lr": cfg["lr"] * cfg["enc_lr_mult"]},
-              {"params": model.decoder.parameters(), "lr": cfg["lr"]}]
-    opt = torch.optim.Adam(groups, lr=cfg["lr"], fused=dev.type in ("cpu", "cuda"))
+    opt = make_optimizer(model, cfg, dev)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(int(cfg["steps"]), int(cfg["warmup"]),
                                                               float(cfg["lr"]), float(cfg["lr_min"]),
                                                               float(cfg["decay_frac"])))

@@ -2,8 +2,9 @@
 
     python benchmarks/bench_vae.py --steps 5 --json results/bench_vae.json [--device auto] [--profiles test preview]
 
-Each profile builds its model and batch size from ``VAE_PROFILES``, runs one warm-up step
-and then ``--steps`` timed Adam steps (loss with all terms) on synthetic helix strands.
+Each profile builds its model, batch size, optimiser and loss (``torch.compile``d where the
+profile sets ``compile``) as training does, runs one warm-up step (timed apart: it holds the
+compile) and then ``--steps`` timed Adam steps (loss with all terms) on synthetic helix strands.
 Reports wall it/s and CPU seconds per step (the CPU is often shared), plus the machine.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 import torch
 
 from hairlib.device import resolve_device
-from hairlib.prior.train_vae import VAE_PROFILES, make_optimizer
+from hairlib.prior.train_vae import VAE_PROFILES, make_loss, make_optimizer
 from hairlib.prior.vae import StrandVAE
 
 
@@ -36,17 +37,20 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
     cfg = VAE_PROFILES[profile]
     torch.manual_seed(0)
     model = StrandVAE(cfg["model"]).to(device).train()
-    opt = make_optimizer(model, cfg, device)  # the optimiser train_strand_vae uses
+    opt = make_optimizer(model, cfg, device)  # the optimiser and loss (compiled where the profile says)
+    loss = make_loss(model, cfg)  # that train_strand_vae uses
     x = _batch(int(cfg["batch"]), np.random.default_rng(0)).to(device)
 
     def step() -> float:
-        terms = model.loss(x)
+        terms = loss(x)
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         opt.step()
         return terms["total"].item()
 
-    step()  # warm-up
+    c0 = time.perf_counter()
+    step()  # warm-up (and the torch.compile of the loss where the profile sets compile)
+    warm = time.perf_counter() - c0
     if device.type == "cuda":
         torch.cuda.synchronize()
     c0, t0 = time.process_time(), time.perf_counter()
@@ -56,6 +60,7 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
         torch.cuda.synchronize()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"profile": profile, "batch": int(cfg["batch"]), "params": sum(p.numel() for p in model.parameters()),
+            "compile": bool(cfg.get("compile", False)), "first_step_s": warm,
             "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,
             "profile_steps": int(cfg["steps"]), "est_train_wall_s": wall / steps * int(cfg["steps"])}
 
@@ -73,7 +78,8 @@ def main(argv: list[str] | None = None) -> dict:
     rows = [bench_profile(p, args.steps, device) for p in args.profiles]
     for r in rows:
         print(f"{r['profile']:8s} batch {r['batch']:4d} params {r['params']:>9,d}: {r['it_per_s']:.2f} it/s "
-              f"({r['cpu_s_per_it']:.2f} CPU s/it; {r['profile_steps']} steps ~ {r['est_train_wall_s'] / 60:.1f} min)")
+              f"({r['cpu_s_per_it']:.2f} CPU s/it; {r['profile_steps']} steps ~ {r['est_train_wall_s'] / 60:.1f} min; "
+              f"first step {r['first_step_s']:.1f} s{', compiled' if r['compile'] else ''})")
     out = {"benchmark": "strand_vae", "device": str(device), "threads": torch.get_num_threads(),
            "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
                        "torch": torch.__version__,

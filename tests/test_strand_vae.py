@@ -167,3 +167,42 @@ def test_lr_schedule_warmup_then_cosine():
     assert h(0) == h(60) == pytest.approx(1.0) and 2e-3 * h(80) == pytest.approx(0.5 * (2e-3 + 1e-5), rel=1e-6)
     assert 2e-3 * h(100) == pytest.approx(1e-5, rel=1e-6)
 
+
+
+def test_decoder_matches_siren_formula_per_strand():
+    """G's batched forward (layer 1 shared by the batch) equals the modulated SIREN written out per strand."""
+    from hairlib.prior.vae import ModulatedSiren
+
+    torch.manual_seed(0)
+    for w_hidden in (1.0, 2.0):  # w_k = 1 skips the multiply; other w_k multiply
+        g = ModulatedSiren(latent_dim=8, num_layers=3, width=16, num_offsets=9, w0=30.0, w0_hidden=w_hidden)
+        z = torch.randn(4, 8)
+        out = g(z)
+        assert out.shape == (4, 9, 3)
+        for i in range(4):
+            x = torch.linspace(0.0, 1.0, 10)[:-1, None]  # x_l = l / (L - 1), l = 0 .. L - 2
+            y, a = x, z[i:i + 1]
+            for k in range(3):
+                a = torch.relu(g.mod[k](a if k == 0 else torch.cat([a, z[i:i + 1]], 1)))
+                y = a * torch.sin(g.w[k] * (y @ g.synth[k].weight.T + g.synth[k].bias))
+            ref = y @ g.out.weight.T + g.out.bias
+            assert torch.allclose(out[i], ref, atol=1e-6), (w_hidden, i)
+
+
+def test_compiled_loss_matches_eager():
+    """Profile key ``compile`` (preview) changes speed only: same loss terms and gradients as eager."""
+    from hairlib.prior.train_vae import make_loss
+
+    torch.manual_seed(0)
+    vae = StrandVAE(TINY).eval()  # eval: z = z_mu, no sampling noise to compare
+    x = torch.from_numpy(_helix(16, seed=3))
+    res = {}
+    for flag in (False, True):
+        vae.zero_grad(set_to_none=True)
+        terms = make_loss(vae, {"compile": flag})(x)
+        terms["total"].backward()
+        res[flag] = ({k: v.item() for k, v in terms.items()}, [p.grad.clone() for p in vae.parameters()])
+    for k, v in res[False][0].items():
+        assert res[True][0][k] == pytest.approx(v, rel=1e-4, abs=1e-7), k
+    for ge, gc in zip(res[False][1], res[True][1]):
+        assert torch.allclose(ge, gc, rtol=1e-3, atol=1e-6)

@@ -161,3 +161,16 @@ def test_train_strand_vae_killed_and_resumed_matches(tmp_path, monkeypatch):
         assert torch.allclose(p, q, atol=1e-6, rtol=0), k
     rows = CurveLogger(tmp_path / "b" / "curves" / "vae.csv", tmp_path / "b" / "x.png", resume_step=10**9).read()
     assert list(rows["step"]) == sorted(set(rows["step"]))  # no duplicated rows after the resume
+
+
+def test_steal_meter_share_from_proc_stat(tmp_path):
+    from hairlib.prior.training import StealMeter
+
+    stat = tmp_path / "stat"
+    # user nice system idle iowait irq softirq steal guest guest_nice
+    stat.write_text("cpu  100 0 20 300 0 0 0 80 0 0\ncpu0 50 0 10 150 0 0 0 40 0 0\n")
+    meter = StealMeter(str(stat))
+    assert meter.share() is None  # no time has passed
+    stat.write_text("cpu  160 0 30 320 0 0 0 110 0 0\n")  # +60 user +10 system +20 idle +30 steal
+    assert meter.share() == pytest.approx(30 / 120)
+    assert StealMeter(str(tmp_path / "missing")).share() is None

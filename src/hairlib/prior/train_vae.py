@@ -31,7 +31,8 @@ import torch
 from hairlib.device import resolve_device
 from hairlib.prior.augment import AugmentConfig, augment_strands
 from hairlib.prior.dataset import load_strand_dataset
-from hairlib.prior.training import CheckpointManager, CurveLogger, LossGuard, atomic_torch_save, file_sha256
+from hairlib.prior.training import (CheckpointManager, CurveLogger, LossGuard, StealMeter, atomic_torch_save,
+                                   file_sha256)
 from hairlib.prior.vae import LAMBDA_C, LAMBDA_D, LAMBDA_KL, StrandVAE, curvatures, unit_tangents
 
 log = logging.getLogger("hairlib.prior")
@@ -44,7 +45,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         "dataset": {"num_hairstyles": 9, "strands_per_hairstyle": 40},
         "model": {"enc_block": "basic", "enc_layers": [1, 1], "enc_widths": [16, 32], "dec_layers": 3, "dec_width": 32},
         "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "warmup": 10, "decay_frac": 1.0, "enc_lr_mult": 1.0,
-        "grad_clip": 10.0, "ckpt_every": 20, "keep": 2,
+        "grad_clip": 10.0, "compile": False, "ckpt_every": 20, "keep": 2,
         "holdout_every": 3, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     "preview": {
@@ -62,7 +63,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         # 2 threads, idle); 18000 steps 1.02 / 1.89 / 2.42 (one thread beside another run). A
         # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447.
         "steps": 18000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "warmup": 500, "decay_frac": 1.0,
-        "enc_lr_mult": 1.0, "grad_clip": None, "ckpt_every": 1000, "keep": 2,
+        "enc_lr_mult": 1.0, "grad_clip": None, "compile": True, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
     },
     # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.
@@ -71,7 +72,7 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         "model": {"enc_block": "bottleneck", "enc_layers": [3, 4, 6, 3], "enc_widths": [64, 128, 256, 512],
                   "dec_layers": 8, "dec_width": 256},
         "steps": 300_000, "batch": 512, "lr": 1e-4, "lr_min": 1e-5, "warmup": 0, "decay_frac": 1.0,
-        "enc_lr_mult": 1.0, "grad_clip": None, "ckpt_every": 5000, "keep": 3,
+        "enc_lr_mult": 1.0, "grad_clip": None, "compile": False, "ckpt_every": 5000, "keep": 3,
         "holdout_every": 20, "augment": asdict(AugmentConfig()), "aug_prob": 1.0,
     },
 }
@@ -166,6 +167,38 @@ def make_optimizer(model: StrandVAE, cfg: dict[str, Any], device: torch.device) 
     return torch.optim.Adam(groups, lr=cfg["lr"], fused=device.type in ("cpu", "cuda"))
 
 
+def make_loss(model: StrandVAE, cfg: dict[str, Any]) -> Callable[[torch.Tensor], dict[str, torch.Tensor]]:
+    """The training loss of a profile ``cfg``: ``model.loss`` with its lambda weights (the paper's unless
+    ``cfg`` sets ``lambda_d`` / ``lambda_c`` / ``lambda_kl``), (B, L, 3) metre strands -> dict of terms.
+
+    With profile key ``compile`` true the loss (forward and backward) goes through ``torch.compile``
+    (Inductor's fused C++ kernels on the CPU: ~25 % faster preview steps on the 2-core CPU; about 30 s
+    to compile once per process). A compile failure raises RuntimeError naming the key.
+    """
+    weights = {"lambda_d": float(cfg.get("lambda_d", LAMBDA_D)), "lambda_c": float(cfg.get("lambda_c", LAMBDA_C)),
+               "lambda_kl": float(cfg.get("lambda_kl", LAMBDA_KL))}
+
+    def loss(x: torch.Tensor) -> dict[str, torch.Tensor]:
+        return model.loss(x, **weights)
+
+    if not cfg.get("compile", False):
+        return loss
+    compiled = torch.compile(loss)
+    first = [True]
+
+    def checked(x: torch.Tensor) -> dict[str, torch.Tensor]:
+        if not first[0]:
+            return compiled(x)
+        try:
+            out = compiled(x)
+        except Exception as exc:  # noqa: BLE001 -- re-raised with the config key to change
+            raise RuntimeError(f"profile key 'compile': torch.compile of the strand VAE loss failed "
+                               f"({type(exc).__name__}: {exc}); set compile to false (overrides) to train eagerly") from exc
+        first[0] = False
+        return out
+    return checked
+
+
 def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: str, device: str = "auto", seed: int = 0,
                      resume: bool = True, with_curvature: bool = True,
                      overrides: dict[str, Any] | None = None) -> Path:
@@ -206,6 +239,7 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
     sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(int(cfg["steps"]), int(cfg["warmup"]),
                                                               float(cfg["lr"]), float(cfg["lr_min"]),
                                                               float(cfg["decay_frac"])))
+    loss_fn = make_loss(model, cfg)
     ckpt = CheckpointManager(out_dir / "checkpoints" / "vae", cfg["ckpt_every"], cfg["keep"])
     guard = LossGuard(checkpoints=ckpt)
     start, wall_done, cpu_done = 0, 0.0, 0.0
@@ -228,13 +262,14 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
     every_log = max(1, steps // 20)
     model.train()
     t0, c0, t_last = time.perf_counter(), time.process_time(), time.perf_counter()
+    steal = StealMeter()
     for step in range(start, steps):
         batch = train[rng.integers(0, len(train), bs)]
         use = rng.random(bs) < cfg["aug_prob"]
         if use.any():
             batch[use] = augment_strands(batch[use], rng, aug_cfg)
         x = torch.from_numpy(batch).to(dev)
-        terms = model.loss(x, lambda_d=cfg["lambda_d"], lambda_c=cfg["lambda_c"], lambda_kl=cfg["lambda_kl"])
+        terms = loss_fn(x)
         guard.check(step + 1, terms)
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
@@ -260,11 +295,14 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
             curves.plot()
     wall = wall_done + time.perf_counter() - t0
     cpu = cpu_done + time.process_time() - c0
+    stolen = steal.share()
     model.eval()
     out = atomic_torch_save({"model": model.state_dict(), "model_config": model.config, "config": cfg,
                              "dataset_sha256": cfg["dataset_sha256"], "steps": steps,
-                             "train_wall_s": wall, "train_cpu_s": cpu}, out_dir / "strand_vae.pt")
-    log.info("strand VAE: %d steps in %.1f s wall, %.1f s CPU -> %s", steps, wall, cpu, out)
+                             "train_wall_s": wall, "train_cpu_s": cpu, "cpu_steal_share": stolen},
+                            out_dir / "strand_vae.pt")
+    log.info("strand VAE: %d steps in %.1f s wall, %.1f s CPU -> %s (this process's part: %s of the machine's CPU "
+             "time stolen by its hypervisor)", steps, wall, cpu, out, "n/a" if stolen is None else f"{100 * stolen:.1f} %")
     if len(held_idx):
         names = data["style_names"][data["style"][held_idx]]
         df = evaluate_strand_vae(model, data["strands"][held_idx], names, out_dir)

@@ -12,6 +12,8 @@
 * :class:`CurveLogger`: appends step, loss terms, learning rate and elapsed time to a CSV
   and re-plots a PNG (matplotlib, Agg backend).
 * :class:`EMA`: exponential moving average of a model's parameters and buffers.
+* :class:`StealMeter`: the share of the machine's CPU time its hypervisor gave to other guests
+  ("steal" in ``/proc/stat``) over a run, logged beside training times on shared machines.
 """
 
 from __future__ import annotations
@@ -100,6 +102,37 @@ def _restore_rng(state: Mapping[str, Any], generators: Mapping[str, Any] | None,
 
 
 # ------------------------------------------------------------- checkpointing
+def _proc_stat_cpu(path: str = "/proc/stat") -> tuple[int, int] | None:
+    """(steal, total) jiffies summed over CPUs from the first line of ``/proc/stat``; None where absent."""
+    try:
+        with open(path) as fh:
+            fields = fh.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != "cpu":
+        return None
+    vals = [int(v) for v in fields[1:9]]  # user nice system idle iowait irq softirq steal
+    return vals[7], sum(vals)
+
+
+class StealMeter:
+    """Share of all CPU time that was stolen (hypervisor gave it to other guests) since construction.
+
+    ``share()`` is steal / (user + nice + system + idle + iowait + irq + softirq + steal) over the
+    interval, in [0, 1], or None where ``/proc/stat`` is unavailable (not Linux).
+    """
+
+    def __init__(self, path: str = "/proc/stat") -> None:
+        self.path = path
+        self.start = _proc_stat_cpu(path)
+
+    def share(self) -> float | None:
+        now = _proc_stat_cpu(self.path)
+        if now is None or self.start is None or now[1] <= self.start[1]:
+            return None
+        return (now[0] - self.start[0]) / (now[1] - self.start[1])
+
+
 class CheckpointManager:
     """Periodic atomic checkpoints ``<directory>/ckpt_step{N}.pt``, keeping the newest ``keep``.
 

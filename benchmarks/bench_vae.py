@@ -1,11 +1,13 @@
 """Strand VAE training speed: iterations per second at the test / preview / paper model sizes.
 
     python benchmarks/bench_vae.py --steps 5 --json results/bench_vae.json [--device auto] [--profiles test preview]
+        [--max-seconds 30]
 
 Each profile builds its model, batch size, optimiser and loss (``torch.compile``d where the
 profile sets ``compile``) as training does, runs one warm-up step (timed apart: it holds the
 compile) and then ``--steps`` timed Adam steps (loss with all terms) on synthetic helix strands.
-Reports wall it/s and CPU seconds per step (the CPU is often shared), plus the machine.
+Reports wall it/s and CPU seconds per step (the CPU is often shared), plus the machine and the
+share of its CPU time the hypervisor stole during the benchmark (``/proc/stat``).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import torch
 
 from hairlib.device import resolve_device
 from hairlib.prior.train_vae import VAE_PROFILES, make_loss, make_optimizer
+from hairlib.prior.training import StealMeter
 from hairlib.prior.vae import StrandVAE
 
 
@@ -32,8 +35,9 @@ def _batch(n: int, rng: np.random.Generator) -> torch.Tensor:
     return torch.from_numpy(pts.astype(np.float32))
 
 
-def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
-    """Time ``steps`` training steps of the ``profile`` model at its batch size."""
+def bench_profile(profile: str, steps: int, device: torch.device, max_seconds: float | None = None) -> dict:
+    """Time ``steps`` training steps of the ``profile`` model at its batch size (fewer, at least one,
+    where ``max_seconds`` of timed steps run out first: the ``paper`` model on a CPU)."""
     cfg = VAE_PROFILES[profile]
     torch.manual_seed(0)
     model = StrandVAE(cfg["model"]).to(device).train()
@@ -54,11 +58,14 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
     if device.type == "cuda":
         torch.cuda.synchronize()
     c0, t0 = time.process_time(), time.perf_counter()
-    for _ in range(steps):
+    done = 0
+    while done < steps and (done == 0 or max_seconds is None or time.perf_counter() - t0 < max_seconds):
         step()
+        done += 1
     if device.type == "cuda":
         torch.cuda.synchronize()
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps = done
     return {"profile": profile, "batch": int(cfg["batch"]), "params": sum(p.numel() for p in model.parameters()),
             "compile": bool(cfg.get("compile", False)), "first_step_s": warm,
             "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,
@@ -68,6 +75,7 @@ def bench_profile(profile: str, steps: int, device: torch.device) -> dict:
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--max-seconds", type=float, default=None, help="stop a profile's timed steps after this long")
     ap.add_argument("--device", default="auto")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--profiles", nargs="+", default=["test", "preview", "paper"], choices=sorted(VAE_PROFILES))
@@ -75,7 +83,9 @@ def main(argv: list[str] | None = None) -> dict:
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
-    rows = [bench_profile(p, args.steps, device) for p in args.profiles]
+    steal = StealMeter()
+    rows = [bench_profile(p, args.steps, device, args.max_seconds) for p in args.profiles]
+    stolen = steal.share()
     for r in rows:
         print(f"{r['profile']:8s} batch {r['batch']:4d} params {r['params']:>9,d}: {r['it_per_s']:.2f} it/s "
               f"({r['cpu_s_per_it']:.2f} CPU s/it; {r['profile_steps']} steps ~ {r['est_train_wall_s'] / 60:.1f} min; "
@@ -84,7 +94,8 @@ def main(argv: list[str] | None = None) -> dict:
            "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
                        "torch": torch.__version__,
                        "gpu": torch.cuda.get_device_name(0) if device.type == "cuda" else None,
-                       "load_avg_1m": os.getloadavg()[0] if hasattr(os, "getloadavg") else None},
+                       "load_avg_1m": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+                       "cpu_steal_share": stolen},
            "results": rows}
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -129,8 +129,10 @@ def test_curve_logger_csv_png_and_resume(tmp_path):
     assert fresh.read() == {}
 
 
-def test_train_strand_vae_killed_and_resumed_matches(tmp_path, monkeypatch):
-    """A VAE run killed after its step-3 checkpoint and resumed ends with the same weights."""
+@pytest.mark.parametrize("compiled", [False, True], ids=["eager", "compiled"])
+def test_train_strand_vae_killed_and_resumed_matches(tmp_path, monkeypatch, compiled):
+    """A VAE run killed after its step-3 checkpoint and resumed ends with the same weights, eager or
+    with the loss through torch.compile (the preview profile's ``compile``; its sampling noise too)."""
     from hairlib.prior import train_vae
     from hairlib.prior.dataset import build_strand_dataset
     from hairlib.prior.vae import load_strand_vae
@@ -139,7 +141,8 @@ def test_train_strand_vae_killed_and_resumed_matches(tmp_path, monkeypatch):
     torch.set_num_threads(1)
     try:
         ds = build_strand_dataset(tmp_path / "ds.npz", num_hairstyles=3, strands_per_hairstyle=8, seed=0)
-        kw = dict(profile="test", device="cpu", seed=3, overrides={"steps": 6, "ckpt_every": 3, "batch": 16})
+        kw = dict(profile="test", device="cpu", seed=3, overrides={"steps": 6, "ckpt_every": 3, "batch": 16,
+                                                                    "compile": compiled})
         ref = load_strand_vae(train_vae.train_strand_vae(ds, tmp_path / "a", **kw))
 
         real_check = LossGuard.check

@@ -61,7 +61,9 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         # 3-stage encoder flattens 25 positions, runs 36 against 29 it/s and gave, 8000 steps,
         # 1.76 / 2.71 / 3.41 against 2.07 / 3.13 / 3.92; 16000 steps 1.12 / 2.01 / 2.53 (491 s,
         # 2 threads, idle); 18000 steps 1.02 / 1.89 / 2.42 (one thread beside another run). A
-        # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447.
+        # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447. With the
+        # decoder's shared first layer and the compiled loss (``compile``): 1.11 / 1.90 / 2.40 in
+        # 738 s on a host whose steps ran at 15-47 it/s (eager, same run-to-run spread: 1.01 / 1.85 / 2.35).
         "steps": 18000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "warmup": 500, "decay_frac": 1.0,
         "enc_lr_mult": 1.0, "grad_clip": None, "compile": True, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
@@ -189,12 +191,14 @@ def make_loss(model: StrandVAE, cfg: dict[str, Any]) -> Callable[[torch.Tensor],
     def checked(x: torch.Tensor) -> dict[str, torch.Tensor]:
         if not first[0]:
             return compiled(x)
+        t0 = time.perf_counter()
         try:
             out = compiled(x)
         except Exception as exc:  # noqa: BLE001 -- re-raised with the config key to change
             raise RuntimeError(f"profile key 'compile': torch.compile of the strand VAE loss failed "
                                f"({type(exc).__name__}: {exc}); set compile to false (overrides) to train eagerly") from exc
         first[0] = False
+        log.info("strand VAE: loss compiled (torch.compile, first call) in %.1f s", time.perf_counter() - t0)
         return out
     return checked
 

@@ -3,7 +3,7 @@
 Targets (2-core CPU): metrics 50k x 100 vs 50k x 100 under 30 s; a synthetic subject of
 32 views at 256 px with 10k strands (RGB, masks, depth) under 3 minutes (512 px reported too).
 The prior's trainings record iterations per second per profile (strand VAE: test, preview and
-paper sizes, the paper one capped at 30 s of steps on a CPU; diffusion U-Net: test and preview).
+paper sizes, the paper one capped at 30 s of steps on a CPU; diffusion U-Net likewise, 60 s).
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ RUNS = [
     ("bench_synth.py", ["--views", "32", "--size", "256", "--strands", "10000"], "synth_32x256_10k.json"),
     ("bench_synth.py", ["--views", "32", "--size", "512", "--strands", "10000"], "synth_32x512_10k.json"),
     ("bench_vae.py", ["--steps", "300", "--max-seconds", "30"], "bench_vae.json"),
-    ("bench_diffusion.py", ["--profiles", "test", "preview", "--steps", "20"], "bench_diffusion.json"),
+    ("bench_diffusion.py", ["--profiles", "test", "preview", "paper", "--steps", "20", "--max-seconds", "60",
+                            "--warmup", "1"], "bench_diffusion.json"),
 ]
 
 

@@ -1,7 +1,7 @@
 """The paper's curvature ablation of the strand VAE: train with and without lambda_c, compare.
 
     python benchmarks/vae_ablation.py --dataset results/prior/strand_dataset.npz \
-        --out benchmarks/vae_ablation --profile preview [--jobs 2] [--report benchmarks/reports/vae_ablation.md]
+        --out benchmarks/vae_ablation --profile preview [--jobs 2] [--seed 0] [--report benchmarks/reports/vae_ablation.md]
 
 Trains ``train_strand_vae`` twice on the same dataset, seed and profile -- lambda_c = 1 (the
 paper's data term) and lambda_c = 0 -- in separate processes (``--jobs 2`` runs them side by
@@ -30,7 +30,7 @@ logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
 torch.set_num_threads(int(sys.argv[5]))
 from hairlib.prior.train_vae import train_strand_vae
 t, c = time.perf_counter(), time.process_time()
-train_strand_vae(sys.argv[1], sys.argv[2], profile=sys.argv[3], device="cpu", seed=0, resume=True,
+train_strand_vae(sys.argv[1], sys.argv[2], profile=sys.argv[3], device="cpu", seed=int(sys.argv[6]), resume=True,
                  with_curvature=sys.argv[4] == "1")
 json.dump({"wall_s": time.perf_counter() - t, "cpu_s": time.process_time() - c}, open(sys.argv[2] + "/timing.json", "w"))
 """
@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> Path:
     ap.add_argument("--out", type=Path, required=True, help="folder for the two training runs")
     ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
     ap.add_argument("--jobs", type=int, default=2, choices=[1, 2])
+    ap.add_argument("--seed", type=int, default=0, help="seed of both runs (initialisation, batches, noise)")
     ap.add_argument("--report", type=Path, default=Path("benchmarks/reports/vae_ablation.md"))
     args = ap.parse_args(argv)
     if not args.dataset.is_file():
@@ -52,7 +53,7 @@ def main(argv: list[str] | None = None) -> Path:
     for name, (sub, flag) in runs.items():
         d = args.out / sub
         d.mkdir(parents=True, exist_ok=True)
-        cmd = [sys.executable, "-c", _CHILD, str(args.dataset), str(d), args.profile, flag, threads]
+        cmd = [sys.executable, "-c", _CHILD, str(args.dataset), str(d), args.profile, flag, threads, str(args.seed)]
         log = open(d / "train.log", "w")
         p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
         procs.append((name, d, p))
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> Path:
             raise SystemExit(f"{name}: training failed, see {d / 'train.log'}")
     load1 = os.getloadavg()[0]
     lines = [f"# Strand VAE curvature ablation ({args.profile} profile)", "",
-             f"Dataset `{args.dataset}`; held-out hairstyles never trained on; z = z_mu. Two runs "
+             f"Dataset `{args.dataset}`; seed {args.seed}; held-out hairstyles never trained on; z = z_mu. Two runs "
              f"{'side by side, one torch thread each' if args.jobs == 2 else 'one after the other, two threads'}; "
              f"machine: {os.cpu_count()} CPUs, {platform.platform()}; 1-min load {load0:.1f} at start, {load1:.1f} at end.", ""]
     frames = []

@@ -62,8 +62,9 @@ VAE_PROFILES: dict[str, dict[str, Any]] = {
         # 1.76 / 2.71 / 3.41 against 2.07 / 3.13 / 3.92; 16000 steps 1.12 / 2.01 / 2.53 (491 s,
         # 2 threads, idle); 18000 steps 1.02 / 1.89 / 2.42 (one thread beside another run). A
         # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447. With the
-        # decoder's shared first layer and the compiled loss (``compile``): 1.11 / 1.90 / 2.40 in
-        # 738 s on a host whose steps ran at 15-47 it/s (eager, same run-to-run spread: 1.01 / 1.85 / 2.35).
+        # decoder's shared first layer and the compiled loss (``compile``): 1.11 / 1.90 / 2.40, trained
+        # in 497.5 s in `make run` (738 s alone on a loaded host); eager before: 1.01 / 1.85 / 2.35 in
+        # 606.9 s. Seed 1, one thread: 1.01 / 1.74 / 2.21 (benchmarks/reports/vae_preview_compiled.md).
         "steps": 18000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "warmup": 500, "decay_frac": 1.0,
         "enc_lr_mult": 1.0, "grad_clip": None, "compile": True, "ckpt_every": 1000, "keep": 2,
         "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
@@ -174,8 +175,9 @@ def make_loss(model: StrandVAE, cfg: dict[str, Any]) -> Callable[[torch.Tensor],
     ``cfg`` sets ``lambda_d`` / ``lambda_c`` / ``lambda_kl``), (B, L, 3) metre strands -> dict of terms.
 
     With profile key ``compile`` true the loss (forward and backward) goes through ``torch.compile``
-    (Inductor's fused C++ kernels on the CPU: ~25 % faster preview steps on the 2-core CPU; about 30 s
-    to compile once per process). A compile failure raises RuntimeError naming the key.
+    (Inductor's fused C++ kernels on the CPU: 26.3 against 21.3 preview it/s on the 2-core CPU; about
+    40 s to compile with a cold cache, 2-3 s from Inductor's cache). A compile failure raises
+    RuntimeError naming the key.
     """
     weights = {"lambda_d": float(cfg.get("lambda_d", LAMBDA_D)), "lambda_c": float(cfg.get("lambda_c", LAMBDA_C)),
                "lambda_kl": float(cfg.get("lambda_kl", LAMBDA_KL))}

@@ -101,7 +101,7 @@ def _restore_rng(state: Mapping[str, Any], generators: Mapping[str, Any] | None,
             raise ValueError(f"{path}: generator {name!r} saved as {kind}, given a {type(gen).__name__}")
 
 
-# ------------------------------------------------------------- checkpointing
+# --------------------------------------------------------------- CPU steal
 def _proc_stat_cpu(path: str = "/proc/stat") -> tuple[int, int] | None:
     """(steal, total) jiffies summed over CPUs from the first line of ``/proc/stat``; None where absent."""
     try:
@@ -133,6 +133,7 @@ class StealMeter:
         return (now[0] - self.start[0]) / (now[1] - self.start[1])
 
 
+# ------------------------------------------------------------- checkpointing
 class CheckpointManager:
     """Periodic atomic checkpoints ``<directory>/ckpt_step{N}.pt``, keeping the newest ``keep``.
 

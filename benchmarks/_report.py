@@ -1,10 +1,12 @@
-"""Shared by the benchmark scripts: the machine a figure came from, and writing the JSON report."""
+"""Shared by the benchmark scripts: the machine a figure came from, timed loops, and writing the JSON report."""
 
 from __future__ import annotations
 
 import json
 import os
 import platform
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,3 +24,16 @@ def write_json(path: Path | None, report: dict[str, Any]) -> dict[str, Any]:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(report, indent=2))
     return report
+
+
+def timed_calls(fn: Callable[[], Any], steps: int, max_seconds: float | None = None,
+                sync: Callable[[], None] | None = None) -> tuple[int, float, float]:
+    """Call ``fn`` ``steps`` times, or fewer (at least once) once ``max_seconds`` have passed; then ``sync``
+    (e.g. ``torch.cuda.synchronize``). Returns (calls, wall seconds, CPU seconds of this process)."""
+    c0, t0, n = time.process_time(), time.perf_counter(), 0
+    while n < steps and (n == 0 or max_seconds is None or time.perf_counter() - t0 < max_seconds):
+        fn()
+        n += 1
+    if sync is not None:
+        sync()
+    return n, time.perf_counter() - t0, time.process_time() - c0

@@ -14,7 +14,7 @@ import argparse
 import json
 import os
 import platform
-import time
+import sys
 from pathlib import Path
 
 import torch
@@ -22,6 +22,9 @@ import torch
 from hairlib.device import resolve_device
 from hairlib.prior.edm import EDMLoss
 from hairlib.prior.train_diffusion import DIFFUSION_PROFILES, build_model, resolve_profile
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import timed_calls  # noqa: E402
 
 
 def bench(profile: str, steps: int, device: torch.device, batch: int | None, max_seconds: float | None = None,
@@ -47,12 +50,8 @@ def bench(profile: str, steps: int, device: torch.device, batch: int | None, max
         opt.step()
 
     def timed(fn) -> tuple[float, float]:  # (wall s, CPU s) per call
-        c0, t0, n = time.process_time(), time.perf_counter(), 0
-        while n < steps and (n == 0 or max_seconds is None or time.perf_counter() - t0 < max_seconds):
-            fn()
-            n += 1
-        sync()
-        return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n
+        n, wall, cpu = timed_calls(fn, steps, max_seconds, sync)
+        return wall / n, cpu / n
 
     for _ in range(warmup):
         train_step()

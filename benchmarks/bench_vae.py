@@ -16,6 +16,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -26,6 +27,9 @@ from hairlib.device import resolve_device
 from hairlib.prior.train_vae import VAE_PROFILES, make_loss, make_optimizer
 from hairlib.prior.training import StealMeter
 from hairlib.prior.vae import StrandVAE
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import timed_calls  # noqa: E402
 
 
 def _batch(n: int, rng: np.random.Generator) -> torch.Tensor:
@@ -57,15 +61,7 @@ def bench_profile(profile: str, steps: int, device: torch.device, max_seconds: f
     warm = time.perf_counter() - c0
     if device.type == "cuda":
         torch.cuda.synchronize()
-    c0, t0 = time.process_time(), time.perf_counter()
-    done = 0
-    while done < steps and (done == 0 or max_seconds is None or time.perf_counter() - t0 < max_seconds):
-        step()
-        done += 1
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    steps = done
+    steps, wall, cpu = timed_calls(step, steps, max_seconds, torch.cuda.synchronize if device.type == "cuda" else None)
     return {"profile": profile, "batch": int(cfg["batch"]), "params": sum(p.numel() for p in model.parameters()),
             "compile": bool(cfg.get("compile", False)), "first_step_s": warm,
             "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,

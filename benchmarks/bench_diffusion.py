@@ -11,8 +11,6 @@ iterations per second and machine info as JSON. The ``paper`` size is meant for 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import platform
 import sys
 from pathlib import Path
@@ -24,7 +22,7 @@ from hairlib.prior.edm import EDMLoss
 from hairlib.prior.train_diffusion import DIFFUSION_PROFILES, build_model, resolve_profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import timed_calls  # noqa: E402
+from _report import machine_info, timed_calls, write_json  # noqa: E402
 
 
 def bench(profile: str, steps: int, device: torch.device, batch: int | None, max_seconds: float | None = None,
@@ -85,13 +83,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
               f"{r['train_it_per_s']:7.3f} train it/s ({r['train_cpu_s_per_it']:.2f} CPU s/it), "
               f"{r['denoiser_evals_per_s']:7.2f} denoiser evals/s; {r['profile_steps']} steps ~ "
               f"{r['est_train_minutes']:.1f} min")
-    info = {"machine": platform.machine(), "processor": platform.processor(), "cpu_count": os.cpu_count(),
-            "threads": args.threads, "torch": torch.__version__, "device": str(device),
-            "gpu": torch.cuda.get_device_name(0) if device.type == "cuda" else None,
-            "load_avg": os.getloadavg() if hasattr(os, "getloadavg") else None, "python": platform.python_version()}
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"machine": info, "results": rows}, indent=2))
+    gpu = torch.cuda.get_device_name(0) if device.type == "cuda" else None
+    info = machine_info(machine=platform.machine(), processor=platform.processor(), threads=args.threads,
+                        torch=torch.__version__, device=str(device), gpu=gpu)
+    write_json(args.json, {"machine": info, "results": rows})
     return rows
 
 

@@ -13,8 +13,6 @@ share of its CPU time the hypervisor stole during the benchmark (``/proc/stat``)
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import platform
 import sys
 import time
@@ -29,7 +27,7 @@ from hairlib.prior.training import StealMeter
 from hairlib.prior.vae import StrandVAE
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import timed_calls  # noqa: E402
+from _report import machine_info, timed_calls, write_json  # noqa: E402
 
 
 def _batch(n: int, rng: np.random.Generator) -> torch.Tensor:
@@ -86,16 +84,12 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"{r['profile']:8s} batch {r['batch']:4d} params {r['params']:>9,d}: {r['it_per_s']:.2f} it/s "
               f"({r['cpu_s_per_it']:.2f} CPU s/it; {r['profile_steps']} steps ~ {r['est_train_wall_s'] / 60:.1f} min; "
               f"first step {r['first_step_s']:.1f} s{', compiled' if r['compile'] else ''})")
+    gpu = torch.cuda.get_device_name(0) if device.type == "cuda" else None
     out = {"benchmark": "strand_vae", "device": str(device), "threads": torch.get_num_threads(),
-           "machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count(),
-                       "torch": torch.__version__,
-                       "gpu": torch.cuda.get_device_name(0) if device.type == "cuda" else None,
-                       "load_avg_1m": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
-                       "cpu_steal_share": stolen},
+           "machine": machine_info(processor=platform.processor(), torch=torch.__version__, gpu=gpu,
+                                   cpu_steal_share=stolen),
            "results": rows}
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+    write_json(args.json, out)
     return out
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hairlib import pipeline
+from hairlib.pipeline import evaluate as pe, scene as ps
 from hairlib.io.scene import load_scene
 from hairlib.io.strands import read_strands
 
@@ -21,8 +21,8 @@ SETTINGS = dict(style="straight", length="short", parting="left", num_strands=10
 def subjects(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("subjects")
     return {
-        "scene": pipeline.synthetic_subject(root / "scene", SETTINGS),
-        "h3ds": pipeline.synthetic_subject(root / "h3ds", SETTINGS, layout="h3ds"),
+        "scene": ps.synthetic_subject(root / "scene", SETTINGS),
+        "h3ds": ps.synthetic_subject(root / "h3ds", SETTINGS, layout="h3ds"),
     }
 
 
@@ -35,7 +35,7 @@ def test_synthetic_subject_is_atomic_and_complete(subjects) -> None:
 
 
 def test_import_h3ds_converts_to_metres(subjects, tmp_path: Path) -> None:
-    out = pipeline.import_scene(subjects["h3ds"], "h3ds", tmp_path / "imported")
+    out = ps.import_scene(subjects["h3ds"], "h3ds", tmp_path / "imported")
     native = load_scene(subjects["scene"])
     imported = load_scene(out)
     assert imported.num_views == native.num_views
@@ -50,34 +50,34 @@ def test_import_h3ds_converts_to_metres(subjects, tmp_path: Path) -> None:
 
 
 def test_import_multiview_keeps_ground_truth(subjects, tmp_path: Path) -> None:
-    out = pipeline.import_scene(subjects["scene"], "multiview", tmp_path / "mv")
-    assert pipeline.find_gt_strands(out).name == "strands.hair"
+    out = ps.import_scene(subjects["scene"], "multiview", tmp_path / "mv")
+    assert pe.find_gt_strands(out).name == "strands.hair"
     assert load_scene(out).hair_mask_paths is not None
 
 
 def test_import_rejects_unknown_kind(subjects, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="video"):
-        pipeline.import_scene(subjects["scene"], "video", tmp_path / "x")
+        ps.import_scene(subjects["scene"], "video", tmp_path / "x")
 
 
 def test_baselines_and_evaluation(subjects, tmp_path: Path) -> None:
     scene = subjects["scene"]
-    gt = pipeline.baseline(scene, "gt", tmp_path / "gt/strands.hair")
-    off = pipeline.baseline(scene, "gt_offset", tmp_path / "off/strands.hair", offset_mm=2.5, direction=(0, 0, 2))
+    gt = pe.baseline(scene, "gt", tmp_path / "gt/strands.hair")
+    off = pe.baseline(scene, "gt_offset", tmp_path / "off/strands.hair", offset_mm=2.5, direction=(0, 0, 2))
     d = read_strands(off).points - read_strands(gt).points
     np.testing.assert_allclose(d, np.broadcast_to([0, 0, 0.0025], d.shape), atol=1e-6)
-    df = pipeline.evaluate(off, scene, "s", "gt_offset", tmp_path / "eval.csv", {"max_strands": 1000})
+    df = pe.evaluate(off, scene, "s", "gt_offset", tmp_path / "eval.csv", {"max_strands": 1000})
     assert (tmp_path / "eval.csv").is_file() and not list(tmp_path.glob("*.tmp.csv"))
     on_disk = pd.read_csv(tmp_path / "eval.csv")
     assert list(on_disk.columns) == list(df.columns)
     assert on_disk.set_index("d_mm").loc[3.0, "fscore"] == pytest.approx(100.0)
     with pytest.raises(ValueError, match="offset_direction"):
-        pipeline.baseline(scene, "gt_offset", tmp_path / "bad.hair", direction=(0, 0, 0))
+        pe.baseline(scene, "gt_offset", tmp_path / "bad.hair", direction=(0, 0, 0))
     with pytest.raises(ValueError, match="unknown method"):
-        pipeline.baseline(scene, "oracle", tmp_path / "bad.hair")
+        pe.baseline(scene, "oracle", tmp_path / "bad.hair")
 
 
 def test_missing_ground_truth_is_named(tmp_path: Path) -> None:
     (tmp_path / "gt").mkdir()
     with pytest.raises(ValueError, match="no ground-truth strands"):
-        pipeline.find_gt_strands(tmp_path)
+        pe.find_gt_strands(tmp_path)

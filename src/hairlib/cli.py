@@ -22,7 +22,7 @@ from . import __version__
 
 
 def _cmd_synth(a: argparse.Namespace) -> int:
-    from .pipeline import synthetic_subject
+    from .pipeline.scene import synthetic_subject
     from .profiles import resolve
 
     settings = resolve(a.profile, "synthetic", {
@@ -39,7 +39,7 @@ def _cmd_metrics(a: argparse.Namespace) -> int:
     import tempfile
 
     from .metrics.tables import paper_table, to_markdown
-    from .pipeline import evaluate
+    from .pipeline.evaluate import evaluate
 
     settings: dict = {"max_strands": a.max_strands, "num_points": a.points}
     if a.thresholds:
@@ -107,7 +107,7 @@ def _cmd_orient(a: argparse.Namespace) -> int:
 
 
 def _cmd_masks(a: argparse.Namespace) -> int:
-    from .pipeline import masks
+    from .pipeline.preprocess import masks
 
     masks(a.scene, a.out, a.backend, {}, segnet=a.model, device=a.device)
     print(f"masks written to {a.out}")
@@ -115,7 +115,7 @@ def _cmd_masks(a: argparse.Namespace) -> int:
 
 
 def _cmd_landmarks(a: argparse.Namespace) -> int:
-    from .pipeline import landmarks
+    from .pipeline.preprocess import landmarks
 
     opts = {"synthetic": {"noise_px": a.noise_px}, "provided": {"landmarks_dir": a.path},
             "mediapipe": {"venv": a.venv}}[a.backend]
@@ -125,7 +125,7 @@ def _cmd_landmarks(a: argparse.Namespace) -> int:
 
 
 def _cmd_fit_head(a: argparse.Namespace) -> int:
-    from .pipeline import head_fit
+    from .pipeline.preprocess import head_fit
 
     head_fit(a.scene, a.landmarks, a.out, {"model": a.model, "silhouette": a.silhouette}, device=a.device)
     print(f"head fit written to {a.out} (fit.json, head.obj, scalp.obj, preview.png)")

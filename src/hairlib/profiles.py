@@ -54,3 +54,28 @@ def resolve(profile: str, stage: str, overrides: dict[str, Any] | None) -> dict[
     out = profile_settings(profile, stage)
     out.update({k: v for k, v in (overrides or {}).items() if v is not None})
     return out
+
+
+# ---------------------------------------------------------------- typed stage configs
+#: Stages with a frozen config dataclass: stage name -> module whose ``PROFILES`` dict maps each
+#: profile name to that stage's config instance (see :mod:`hairlib.stage_config`).
+STAGES: dict[str, str] = {}
+
+
+def stage_config(stage: str, profile: str, overrides: dict[str, Any] | None = None, key: str | None = None):
+    """The resolved config of ``stage``: the ``profile``'s instance with ``overrides`` (config keys) applied.
+
+    Raises:
+        ValueError: unknown profile or stage, or a bad override (the message names ``key``, by
+            default the stage name).
+    """
+    import importlib
+
+    from .stage_config import override
+
+    if profile not in ("test", "preview", "paper"):
+        raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of test, preview, paper")
+    if stage not in STAGES:
+        raise ValueError(f"no typed config for stage {stage!r}; known stages: {sorted(STAGES)}")
+    table = importlib.import_module(STAGES[stage]).PROFILES
+    return override(table[profile], overrides, key or stage)

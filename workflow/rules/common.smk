@@ -5,7 +5,7 @@ from pathlib import Path
 from snakemake.utils import validate
 
 from hairlib.profiles import resolve as resolve_profile
-from hairlib.provenance import code_hash
+from hairlib.provenance import entry_hash
 
 
 validate(config, schema="../schemas/config.schema.yaml", set_default=True)

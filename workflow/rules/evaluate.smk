@@ -9,7 +9,7 @@ rule baseline:
     params:
         offset_mm=lambda wc: EVAL["offset_mm"] if wc.method == "gt_offset" else 0.0,
         direction=lambda wc: EVAL["offset_direction"] if wc.method == "gt_offset" else [1.0, 0.0, 0.0],
-        code=code_hash("io", "metrics"),
+        code=entry_hash("hairlib.pipeline.evaluate:baseline"),
     log:
         "logs/baseline/{subject}_{method}.log",
     benchmark:
@@ -31,7 +31,7 @@ rule evaluate_strands:
         csv="results/{subject}/eval/{method}.csv",
     params:
         settings=evaluation_settings(),
-        code=code_hash("io", "metrics"),
+        code=entry_hash("hairlib.pipeline.evaluate:evaluate"),
     log:
         "logs/evaluate_strands/{subject}_{method}.log",
     benchmark:
@@ -51,7 +51,7 @@ rule tables:
         md="results/tables/strands.md",
         tex="results/tables/strands.tex",
     params:
-        code=code_hash("metrics"),
+        code=entry_hash("hairlib.pipeline.evaluate:tables"),
     log:
         "logs/tables/all.log",
     benchmark:

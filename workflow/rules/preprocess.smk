@@ -8,7 +8,7 @@ rule orientation:
     output:
         maps=directory("results/{subject}/orientation"),
     params:
-        code=code_hash("preprocess", "io"),
+        code=entry_hash("hairlib.pipeline.preprocess:orientation"),
     log:
         "logs/orientation/{subject}.log",
     benchmark:
@@ -28,7 +28,7 @@ rule landmarks:
     params:
         backend=lambda wc: landmark_backend(wc.subject),
         options=lambda wc: landmark_options(wc.subject),
-        code=code_hash("preprocess", "io"),
+        code=entry_hash("hairlib.pipeline.preprocess:landmarks"),
     log:
         "logs/landmarks/{subject}.log",
     benchmark:
@@ -49,7 +49,7 @@ rule head:
     params:
         model=config["head"],
         device=config["device"],
-        code=code_hash("head", "io", "preprocess"),
+        code=entry_hash("hairlib.pipeline.preprocess:head_fit"),
     log:
         "logs/head/{subject}.log",
     benchmark:
@@ -70,7 +70,7 @@ rule masks:
         backend=lambda wc: mask_backend(wc.subject),
         options=lambda wc: mask_options(wc.subject),
         device=config["device"],
-        code=code_hash("preprocess", "io"),
+        code=entry_hash("hairlib.pipeline.preprocess:masks"),
     log:
         "logs/masks/{subject}.log",
     benchmark:
@@ -89,7 +89,7 @@ rule segnet:
         profile=PROFILE,
         device=config["device"],
         seed=config["seed"],
-        code=code_hash("preprocess", "synth", "head"),
+        code=entry_hash("hairlib.pipeline.preprocess:segnet"),
     log:
         "logs/segnet/model.log",
     benchmark:

@@ -11,7 +11,7 @@ rule strand_dataset:
         seed=config["seed"],
         usc_dir=config["prior"].get("usc_dir"),
         usc_scale=config["prior"]["usc_scale"],
-        code=code_hash("prior", "synth", "head"),
+        code=entry_hash("hairlib.pipeline.prior:strand_dataset"),
     log:
         "logs/strand_dataset/prior.log",
     benchmark:
@@ -32,7 +32,7 @@ rule strand_vae:
         profile=PROFILE,
         device=config["device"],
         seed=config["seed"],
-        code=code_hash("prior"),
+        code=entry_hash("hairlib.pipeline.prior:strand_vae"),
     log:
         "logs/strand_vae/prior.log",
     benchmark:
@@ -53,7 +53,7 @@ rule hairstyle_textures:
     params:
         profile=PROFILE,
         seed=config["seed"],
-        code=code_hash("prior", "synth", "head"),
+        code=entry_hash("hairlib.pipeline.prior:hairstyle_textures"),
     log:
         "logs/hairstyle_textures/prior.log",
     benchmark:
@@ -75,7 +75,7 @@ rule diffusion_prior:
         profile=PROFILE,
         device=config["device"],
         seed=config["seed"],
-        code=code_hash("prior"),
+        code=entry_hash("hairlib.pipeline.prior:diffusion_prior"),
     log:
         "logs/diffusion_prior/prior.log",
     benchmark:

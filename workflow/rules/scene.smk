@@ -6,7 +6,7 @@ rule synthetic_subject:
         scene=directory("results/{subject}/scene"),
     params:
         settings=synthetic_settings,
-        code=code_hash("synth", "head", "io"),
+        code=entry_hash("hairlib.pipeline.scene:synthetic_subject"),
     log:
         "logs/synthetic_subject/{subject}.log",
     benchmark:
@@ -27,7 +27,7 @@ rule import_scene:
         scene=directory("results/{subject}/scene"),
     params:
         kind=lambda wc: SUBJECTS[wc.subject]["kind"],
-        code=code_hash("io"),
+        code=entry_hash("hairlib.pipeline.scene:import_scene"),
     log:
         "logs/import_scene/{subject}.log",
     benchmark:
@@ -46,7 +46,7 @@ rule synthetic_video:
         source=directory("results/{subject}/source"),
     params:
         settings=synthetic_video_settings,
-        code=code_hash("synth", "head", "io"),
+        code=entry_hash("hairlib.pipeline.scene:synthetic_video"),
     log:
         "logs/synthetic_video/{subject}.log",
     benchmark:
@@ -69,7 +69,7 @@ rule frames:
         video=video_file,
         num_frames=lambda wc: video_settings(wc.subject)["num_frames"],
         options=lambda wc: frames_options(wc.subject),
-        code=code_hash("preprocess"),
+        code=entry_hash("hairlib.pipeline.scene:video_frames"),
     log:
         "logs/frames/{subject}.log",
     benchmark:
@@ -91,7 +91,7 @@ rule colmap:
     params:
         options=lambda wc: colmap_options(wc.subject),
         work_dir=lambda wc: f"results/{wc.subject}/colmap",
-        code=code_hash("preprocess", "io", "synth"),
+        code=entry_hash("hairlib.pipeline.scene:video_scene"),
     log:
         "logs/colmap/{subject}.log",
     benchmark:

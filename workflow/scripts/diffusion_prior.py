@@ -1,5 +1,6 @@
 """Rule diffusion_prior: train the EDM hairstyle prior (resumes from its checkpoints)."""
-from hairlib.pipeline import diffusion_prior, setup_logging
+from hairlib.pipeline.prior import diffusion_prior
+from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 diffusion_prior(snakemake.input.textures, snakemake.input.vae, snakemake.output.diffusion,

@@ -1,5 +1,6 @@
 """Rule frames: select sharp, evenly spread frames of a video (issue #4)."""
-from hairlib.pipeline import setup_logging, video_frames
+from hairlib.pipeline.common import setup_logging
+from hairlib.pipeline.scene import video_frames
 
 setup_logging(snakemake.log[0])
 video_frames(snakemake.params.video, snakemake.output.frames, num_frames=int(snakemake.params.num_frames),

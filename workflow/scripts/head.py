@@ -1,5 +1,6 @@
 """Rule head: fit the FLAME-layout head model to the landmarks of every view."""
-from hairlib.pipeline import head_fit, setup_logging
+from hairlib.pipeline.preprocess import head_fit
+from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 head_fit(snakemake.input.scene, snakemake.input.landmarks, snakemake.output.head, dict(snakemake.params.model),

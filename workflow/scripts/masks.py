@@ -1,5 +1,6 @@
 """Rule masks: hair, bust and person masks per view."""
-from hairlib.pipeline import masks, setup_logging
+from hairlib.pipeline.preprocess import masks
+from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 masks(snakemake.input.scene, snakemake.output.masks, snakemake.params.backend, dict(snakemake.params.options),

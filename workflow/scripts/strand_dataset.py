@@ -1,5 +1,6 @@
 """Rule strand_dataset: aligned training strands of the strand VAE."""
-from hairlib.pipeline import setup_logging, strand_dataset
+from hairlib.pipeline.common import setup_logging
+from hairlib.pipeline.prior import strand_dataset
 
 setup_logging(snakemake.log[0])
 strand_dataset(snakemake.output.dataset, profile=snakemake.params.profile, seed=int(snakemake.params.seed),

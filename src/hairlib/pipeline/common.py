@@ -1,0 +1,97 @@
+"""Helpers every rule's entry function shares: logging to the job's log, atomic outputs, run folders."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterator, Sequence
+
+log = logging.getLogger("hairlib")
+
+class _Tee:
+    """A text stream writing to several streams (stderr and the job's log file)."""
+
+    def __init__(self, *streams) -> None:
+        self.streams = streams
+
+    def write(self, text: str) -> int:
+        for s in self.streams:
+            s.write(text)
+            s.flush()
+        return len(text)
+
+    def flush(self) -> None:
+        for s in self.streams:
+            s.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
+def setup_logging(log_path: str | Path | None = None, level: int = logging.INFO) -> None:
+    """Send logging and everything written to stderr (tracebacks included) to stderr and,
+    when given, to ``log_path`` (Snakemake's ``log:`` file)."""
+    if log_path:
+        Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+        log_file = open(log_path, "w", buffering=1)  # noqa: SIM115 - lives as long as the job
+        sys.stderr = _Tee(sys.__stderr__, log_file)
+        sys.stdout = _Tee(sys.__stdout__, log_file)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+                        handlers=[logging.StreamHandler(sys.stderr)], force=True)
+
+
+@contextlib.contextmanager
+def atomic_output_dir(out_dir: str | Path) -> Iterator[Path]:
+    """Yield a temporary sibling of ``out_dir`` that replaces ``out_dir`` only when the block
+    completes, so a failed or killed job never leaves a half-written folder (or loses the old one
+    before a new one is complete)."""
+    out_dir = Path(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    try:
+        yield tmp
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def atomic_file(out: str | Path) -> Path:
+    """The temporary sibling ``<stem>.tmp<suffix>`` of ``out`` (its folder created): write there,
+    then ``tmp.replace(out)``, so a killed job never leaves a half-written ``out``."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return out.with_name(out.stem + ".tmp" + out.suffix)
+
+
+def publish_file(src: str | Path, out: str | Path) -> Path:
+    """Copy ``src`` to ``out`` atomically (through :func:`atomic_file`)."""
+    tmp = atomic_file(out)
+    shutil.copy2(src, tmp)
+    tmp.replace(out)
+    return Path(out)
+
+
+def training_run_dir(out_pt: Path, name: str, profile: str, seed: int, inputs: Sequence[str | Path]) -> Path:
+    """``results/prior/runs/<name>-<key>/``: checkpoints, curves, reports and samples of one training run.
+
+    The key hashes the profile, seed, hairlib's prior code and the input files, so a rerun after
+    an interruption resumes from its checkpoints, while a changed setting, input or code starts
+    a fresh run instead of resuming an incompatible one.
+    """
+    import hashlib
+
+    from ..prior.training import file_sha256
+    from ..provenance import package_hash
+
+    h = hashlib.sha256(f"{profile}|{seed}|{package_hash('hairlib.prior')}".encode())
+    for p in inputs:
+        h.update(file_sha256(p).encode())
+    return Path(out_pt).parent / "runs" / f"{name}-{h.hexdigest()[:12]}"
+

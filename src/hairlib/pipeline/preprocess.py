@@ -1,0 +1,98 @@
+"""Entry functions of the preprocessing rules: orientation, landmarks, head, masks, segnet."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .common import atomic_output_dir, publish_file
+
+log = logging.getLogger("hairlib")
+
+def orientation(scene_dir: str | Path, out_dir: str | Path) -> Path:
+    """Rule ``orientation``: Gabor orientation maps of every view (``hairlib.preprocess.orientation``),
+    written to a temporary sibling and renamed when complete."""
+    from ..preprocess.orientation import compute_orientation_dir
+
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        compute_orientation_dir(scene_dir, tmp)
+    return out_dir
+
+
+def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dict[str, Any]) -> Path:
+    """Rule ``landmarks``: 68-point iBUG landmarks of every view (``hairlib.preprocess.landmarks``)."""
+    from ..preprocess.landmarks import detect_landmarks_dir
+
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        lmk = detect_landmarks_dir(scene_dir, tmp, backend, **options)
+    log.info("landmarks (%s): faces in %d of %d views", backend, int(lmk.has_face.sum()), len(lmk.has_face))
+    return out_dir
+
+
+def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, model_cfg: dict[str, Any], *,
+             device: str = "auto") -> Path:
+    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view.
+
+    ``out_dir/transform.json`` gets the scene's metric factor (``scene_to_metres``: 1 / fit
+    scale for SfM-unit video scenes, 1 for metric scenes; ``hairlib.head.scene_to_metres``)."""
+    from ..device import resolve_device
+    from ..head.fit import fit_head_dir
+    from ..head.model import load_head_model
+
+    spec = model_cfg.get("model", "template")
+    if spec == "template":
+        model = None
+    else:
+        if not Path(spec).is_file():
+            raise ValueError(f"config key 'head.model': {spec!r} is neither 'template' nor an existing file")
+        model = load_head_model(spec, landmarks=model_cfg.get("landmark_embedding"), scalp=model_cfg.get("scalp"))
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        fit = fit_head_dir(scene_dir, landmarks_dir, tmp, model=model,
+                           device=str(resolve_device(device)), silhouette=bool(model_cfg.get("silhouette", False)))
+    log.info("head fit written to %s: scale %.5g, scene units %s, scene_to_metres %.6g (transform.json)", out_dir,
+             fit.scale, fit.scene_units, fit.scene_to_metres)
+    return out_dir
+
+
+def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dict[str, Any], *,
+          segnet: str | Path | None = None, device: str = "auto") -> Path:
+    """Rule ``masks``: hair / bust / person masks of every view (``hairlib.preprocess.masks``)."""
+    from ..device import resolve_device
+    from ..preprocess.masks import compute_masks_dir
+
+    opts = dict(options)
+    if backend == "learned":
+        if segnet is None:
+            raise ValueError("masks: backend 'learned' needs the trained network (rule segnet)")
+        opts.update(model_path=str(segnet), device=str(resolve_device(device)))
+    out_dir = Path(out_dir)
+    with atomic_output_dir(out_dir) as tmp:
+        info = compute_masks_dir(scene_dir, tmp, backend, **opts)
+    log.info("masks (%s) written to %s: %s", backend, out_dir, {k: v for k, v in info.items() if k != "views"})
+    return out_dir
+
+
+def segnet(out_pt: str | Path, *, profile: str, device: str = "auto", seed: int = 0) -> Path:
+    """Rule ``segnet``: train the segmentation network of the 'learned' mask backend on synthetic
+    renders (data cache, checkpoints and reports in ``results/models/runs/segnet-<key>/``, the key
+    hashing profile, seed and code). Reports in ``<run>/reports/``: ``segnet_eval.{csv,md}``
+    (held-out synthetic IoU per class), ``astronaut_overlay.png`` and ``astronaut.md`` (the
+    network on the real photo ``skimage.data.astronaut()``), ``segnet_train.json``."""
+    import hashlib
+
+    from ..preprocess.segnet import train_segnet
+    from ..provenance import package_hash
+
+    out_pt = Path(out_pt)
+    key = hashlib.sha256(f"{profile}|{seed}|{package_hash('hairlib.preprocess.segnet')}".encode()).hexdigest()[:12]
+    run = out_pt.parent / "runs" / f"segnet-{key}"
+    path = train_segnet(run, profile=profile, device=device, seed=int(seed))
+    publish_file(path, out_pt)
+    return out_pt

@@ -40,11 +40,13 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc
 
+# snakemake --lint, failing on any lint not in .ci/lint-allow.txt (per-rule conda envs are not
+# used: every rule runs in the Makefile's .venv)
 lint: $(STAMP)
-	$(BIN)/snakemake --lint --configfile config.yaml
+	$(BIN)/python .ci/lint.py $(BIN)/snakemake
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 clean:
-	rm -rf results logs benchmarks/*/ .snakemake
+	rm -rf results logs .snakemake  # benchmarks/reports/ is tracked; job TSVs live in results/benchmarks/

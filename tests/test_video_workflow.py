@@ -87,7 +87,7 @@ def test_video_subject_end_to_end(run):
     assert abs(size - 1.0) < 0.05, size
     # logs and benchmarks of every rule of the chain
     for rule in ("synthetic_video", "frames", "colmap", "masks", "landmarks", "head"):
-        assert (work / "logs" / rule / "v.log").is_file() and (work / "benchmarks" / rule / "v.tsv").is_file(), rule
+        assert (work / "logs" / rule / "v.log").is_file() and (work / "results" / "benchmarks" / rule / "v.tsv").is_file(), rule
     p = _run(work, cfg, "results/v/head", "results/v/masks", "-n")
     assert "Nothing to be done" in p.stdout + p.stderr
 

@@ -51,7 +51,7 @@ def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
     assert 0.0 < off["chamfer_mm"].iloc[0] <= 2.5 + 1e-3
     for rule in ("synthetic_subject", "orientation", "landmarks", "head", "masks", "strand_dataset", "strand_vae", "hairstyle_textures", "diffusion_prior", "baseline", "evaluate_strands", "tables"):
         assert any((tmp_path / "logs" / rule).iterdir()), rule
-        assert any((tmp_path / "benchmarks" / rule).iterdir()), rule
+        assert any((tmp_path / "results" / "benchmarks" / rule).iterdir()), rule
     assert "2/20" in (tmp_path / "results/tables/strands.md").read_text()
     assert len(list((tmp_path / "results/s1/orientation").glob("*.npz"))) == 8
     fit = json.loads((tmp_path / "results/s1/head/fit.json").read_text())

@@ -13,7 +13,7 @@ rule baseline:
     log:
         "logs/baseline/{subject}_{method}.log",
     benchmark:
-        "benchmarks/baseline/{subject}_{method}.tsv"
+        "results/benchmarks/baseline/{subject}_{method}.tsv"
     wildcard_constraints:
         method=wildcard_regex(BASELINES),
     threads: 1
@@ -35,7 +35,7 @@ rule evaluate_strands:
     log:
         "logs/evaluate_strands/{subject}_{method}.log",
     benchmark:
-        "benchmarks/evaluate_strands/{subject}_{method}.tsv"
+        "results/benchmarks/evaluate_strands/{subject}_{method}.tsv"
     threads: workflow.cores
     resources:
         mem_mb=8000,
@@ -55,7 +55,7 @@ rule tables:
     log:
         "logs/tables/all.log",
     benchmark:
-        "benchmarks/tables/all.tsv"
+        "results/benchmarks/tables/all.tsv"
     threads: 1
     resources:
         mem_mb=1000,

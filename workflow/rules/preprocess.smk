@@ -12,7 +12,7 @@ rule orientation:
     log:
         "logs/orientation/{subject}.log",
     benchmark:
-        "benchmarks/orientation/{subject}.tsv"
+        "results/benchmarks/orientation/{subject}.tsv"
     threads: workflow.cores
     resources:
         mem_mb=4000,
@@ -32,7 +32,7 @@ rule landmarks:
     log:
         "logs/landmarks/{subject}.log",
     benchmark:
-        "benchmarks/landmarks/{subject}.tsv"
+        "results/benchmarks/landmarks/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -53,7 +53,7 @@ rule head:
     log:
         "logs/head/{subject}.log",
     benchmark:
-        "benchmarks/head/{subject}.tsv"
+        "results/benchmarks/head/{subject}.tsv"
     threads: workflow.cores
     resources:
         mem_mb=4000,
@@ -74,7 +74,7 @@ rule masks:
     log:
         "logs/masks/{subject}.log",
     benchmark:
-        "benchmarks/masks/{subject}.tsv"
+        "results/benchmarks/masks/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -93,7 +93,7 @@ rule segnet:
     log:
         "logs/segnet/model.log",
     benchmark:
-        "benchmarks/segnet/model.tsv"
+        "results/benchmarks/segnet/model.tsv"
     threads: workflow.cores
     resources:
         mem_mb=6000,

@@ -15,7 +15,7 @@ rule strand_dataset:
     log:
         "logs/strand_dataset/prior.log",
     benchmark:
-        "benchmarks/strand_dataset/prior.tsv"
+        "results/benchmarks/strand_dataset/prior.tsv"
     threads: workflow.cores
     resources:
         mem_mb=4000,
@@ -36,7 +36,7 @@ rule strand_vae:
     log:
         "logs/strand_vae/prior.log",
     benchmark:
-        "benchmarks/strand_vae/prior.tsv"
+        "results/benchmarks/strand_vae/prior.tsv"
     threads: workflow.cores
     resources:
         mem_mb=6000,
@@ -57,7 +57,7 @@ rule hairstyle_textures:
     log:
         "logs/hairstyle_textures/prior.log",
     benchmark:
-        "benchmarks/hairstyle_textures/prior.tsv"
+        "results/benchmarks/hairstyle_textures/prior.tsv"
     threads: workflow.cores
     resources:
         mem_mb=6000,
@@ -79,7 +79,7 @@ rule diffusion_prior:
     log:
         "logs/diffusion_prior/prior.log",
     benchmark:
-        "benchmarks/diffusion_prior/prior.tsv"
+        "results/benchmarks/diffusion_prior/prior.tsv"
     threads: workflow.cores
     resources:
         mem_mb=8000,

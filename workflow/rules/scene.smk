@@ -10,7 +10,7 @@ rule synthetic_subject:
     log:
         "logs/synthetic_subject/{subject}.log",
     benchmark:
-        "benchmarks/synthetic_subject/{subject}.tsv"
+        "results/benchmarks/synthetic_subject/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex(ids_of_kind("synthetic")),
     threads: workflow.cores
@@ -31,7 +31,7 @@ rule import_scene:
     log:
         "logs/import_scene/{subject}.log",
     benchmark:
-        "benchmarks/import_scene/{subject}.tsv"
+        "results/benchmarks/import_scene/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex(ids_of_kind("multiview", "h3ds")),
     threads: 1
@@ -50,7 +50,7 @@ rule synthetic_video:
     log:
         "logs/synthetic_video/{subject}.log",
     benchmark:
-        "benchmarks/synthetic_video/{subject}.tsv"
+        "results/benchmarks/synthetic_video/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex([sid for sid in ids_of_kind("video") if is_synthetic_video(sid)]),
     threads: workflow.cores
@@ -73,7 +73,7 @@ rule frames:
     log:
         "logs/frames/{subject}.log",
     benchmark:
-        "benchmarks/frames/{subject}.tsv"
+        "results/benchmarks/frames/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex(ids_of_kind("video")),
     threads: 1
@@ -95,7 +95,7 @@ rule colmap:
     log:
         "logs/colmap/{subject}.log",
     benchmark:
-        "benchmarks/colmap/{subject}.tsv"
+        "results/benchmarks/colmap/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex(ids_of_kind("video")),
     threads: workflow.cores

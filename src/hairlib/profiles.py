@@ -59,7 +59,9 @@ def resolve(profile: str, stage: str, overrides: dict[str, Any] | None) -> dict[
 # ---------------------------------------------------------------- typed stage configs
 #: Stages with a frozen config dataclass: stage name -> module whose ``PROFILES`` dict maps each
 #: profile name to that stage's config instance (see :mod:`hairlib.stage_config`).
-STAGES: dict[str, str] = {}
+STAGES: dict[str, str] = {
+    "surface": "hairlib.surface.config",
+}
 
 
 def stage_config(stage: str, profile: str, overrides: dict[str, Any] | None = None, key: str | None = None):

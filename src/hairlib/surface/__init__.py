@@ -1,10 +1,6 @@
-"""Visible hair surface from the hair and bust SDFs: marching cubes plus visibility
-(supplement, "Visible surface extraction")."""
+"""Visible hair surface S from the hair and bust SDFs: marching cubes, visibility from the
+training and top cameras, automatic remesh, point samples, scalp cut (supplement, "Visible
+surface extraction"). Files by role: config, isosurface, visibility, remesh, scalp, extract;
+the rule's entry is :func:`hairlib.pipeline.surface.visible_surface`."""
 
 from __future__ import annotations
-
-from pathlib import Path
-
-
-def extract_visible_surface(coarse_dir: Path, scene_dir: Path, out: Path) -> None:
-    raise NotImplementedError("visible hair surface extraction is not built yet (no issue filed yet; see ARCHITECTURE.md)")

@@ -24,7 +24,7 @@ $(STAMP): pyproject.toml requirements.lock
 
 # mediapipe 0.10.21 (the last release with bundled face-mesh models) pins numpy < 2 and its own
 # OpenCV, so the 'mediapipe' landmark backend runs in a venv of its own, made only when the
-# config uses that backend (or a non-synthetic subject leaves it at 'auto').
+# config uses that backend or the 'portrait' mask backend (or a non-synthetic subject leaves one at 'auto').
 MP_VENV ?= .venv-mediapipe
 $(MP_VENV)/.installed:
 	$(PYTHON) -m venv $(MP_VENV)
@@ -34,7 +34,7 @@ $(MP_VENV)/.installed:
 mediapipe-venv: $(MP_VENV)/.installed
 
 run: $(STAMP)
-	@if $(BIN)/python -c "import sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
+	@if $(BIN)/python -c "import os, sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); mb = lambda s: (s.get('masks') or {}).get('backend', 'auto'); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') or mb(s) == 'portrait' or (mb(s) == 'auto' and s.get('kind') != 'synthetic' and not s.get('synthetic_video') and not (s.get('kind') == 'multiview' and os.path.isdir(os.path.join(s.get('path', ''), 'masks', 'hair')))) for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
 	$(BIN)/snakemake --cores $(CORES) --configfile config.yaml $(PROFILE_ARGS)
 
 test: $(STAMP)

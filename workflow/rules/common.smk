@@ -159,13 +159,16 @@ def mask_backend(sid):
     if backend == "auto":
         if is_synthetic_video(sid):  # the rendered hair / person masks travel into the scene
             return "provided"
-        return "provided" if SUBJECTS[sid]["kind"] in ("synthetic", "multiview") else "learned"
+        s = SUBJECTS[sid]
+        if s["kind"] == "synthetic" or (s["kind"] == "multiview" and (Path(s["path"]) / "masks" / "hair").is_dir()):
+            return "provided"
+        return "portrait"  # real photos (video, H3DS, multiview without hair masks), issue #15
     return backend
 
 
 def mask_inputs(wildcards):
     inputs = {"scene": f"results/{wildcards.subject}/scene"}
-    if mask_backend(wildcards.subject) == "learned":
+    if mask_backend(wildcards.subject) in ("learned", "portrait"):
         inputs["segnet"] = "results/models/segnet.pt"
     return inputs
 
@@ -176,6 +179,8 @@ def mask_options(sid):
         if "onnx" not in SUBJECTS[sid]["masks"]:
             raise ValueError(f"config key 'subjects[{sid}].masks.onnx' is required for backend 'onnx'")
         return {"onnx": SUBJECTS[sid]["masks"]["onnx"]}
+    if backend == "portrait":
+        return {"venv": config["mediapipe_venv"], "portrait": dict(SUBJECTS[sid]["masks"].get("portrait") or {})}
     return {}
 
 

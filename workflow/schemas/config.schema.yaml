@@ -57,16 +57,24 @@ properties:
           properties:
             backend:
               description: >
-                'auto' (provided for synthetic and multiview subjects, learned otherwise),
-                'provided' (the scene's own masks), 'onnx' (your segmentation model, see 'onnx'),
-                'learned' (hairlib's small network trained on synthetic renders).
+                'auto' (provided for synthetic subjects and multiview folders with masks/hair,
+                portrait otherwise), 'provided' (the scene's own masks), 'onnx' (your segmentation
+                model, see 'onnx'), 'learned' (hairlib's small network trained on synthetic renders),
+                'portrait' (real photos: MediaPipe person segmentation and face mesh in the mediapipe
+                venv, plus the learned network's hair refined by a colour model; see 'portrait').
               type: string
-              enum: [auto, provided, onnx, learned]
+              enum: [auto, provided, onnx, learned, portrait]
               default: auto
             onnx:
               description: >
                 For 'onnx': keys of hairlib.preprocess.masks.OnnxMaskConfig (model_path, input_size,
                 mean, std, channel_order, layout, hair_class_ids, person_class_ids, output).
+              type: object
+            portrait:
+              description: >
+                For 'portrait': keys of hairlib.preprocess.masks_portrait.PortraitConfig
+                (person_source, min_detection_confidence, timeout_s, refine: keys of
+                hairlib.preprocess.portrait_refine.RefineConfig).
               type: object
         landmarks:
           description: How 2D facial landmarks (68-point iBUG layout) are obtained for this subject.

@@ -68,9 +68,9 @@ def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dic
     from ..preprocess.masks import compute_masks_dir
 
     opts = dict(options)
-    if backend == "learned":
+    if backend in ("learned", "portrait"):
         if segnet is None:
-            raise ValueError("masks: backend 'learned' needs the trained network (rule segnet)")
+            raise ValueError(f"masks: backend {backend!r} needs the trained network (rule segnet)")
         opts.update(model_path=str(segnet), device=str(resolve_device(device)))
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:

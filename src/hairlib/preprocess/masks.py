@@ -7,6 +7,8 @@ Backends (``compute_masks_dir(..., backend=...)``), chosen per subject:
   hair then needs another backend or user hair masks, and this backend says so.
 * ``onnx``: the user's segmentation model run by onnxruntime (:class:`OnnxMaskConfig`).
 * ``learned``: our small U-Net trained on synthetic renders (``hairlib.preprocess.segnet``).
+* ``portrait``: real photos: MediaPipe person segmentation and face mesh plus the U-Net's hair,
+  refined by a colour model (``hairlib.preprocess.masks_portrait``).
 
 Every backend yields per-pixel hair and person probabilities; :func:`postprocess_masks`
 thresholds them, fills holes and drops islands smaller than a fraction of the image area,
@@ -29,7 +31,7 @@ from hairlib.io.images import read_image, read_mask, write_image, write_mask
 
 log = logging.getLogger("hairlib.masks")
 
-BACKENDS = ("provided", "onnx", "learned")
+BACKENDS = ("provided", "onnx", "learned", "portrait")
 _VIEW = re.compile(r"^(\d{3})\.png$")
 
 
@@ -241,7 +243,8 @@ class LearnedBackend:
 
 def make_backend(backend: str, scene_dir: str | Path, **opts):
     """Backend object by name. Options: onnx -> ``onnx`` (OnnxMaskConfig or its dict);
-    learned -> ``model_path``, ``device``."""
+    learned -> ``model_path``, ``device``; portrait -> ``model_path``, ``device``, ``venv`` (the
+    MediaPipe venv), ``portrait`` (PortraitConfig or its dict)."""
     if backend == "provided":
         return ProvidedBackend(scene_dir)
     if backend == "onnx":
@@ -255,6 +258,13 @@ def make_backend(backend: str, scene_dir: str | Path, **opts):
         if "model_path" not in opts:
             raise ValueError("preprocess/masks.py: the 'learned' backend needs option model_path (a segnet.pt)")
         return LearnedBackend(opts["model_path"], opts.get("device", "cpu"))
+    if backend == "portrait":
+        from hairlib.preprocess.masks_portrait import PortraitBackend
+
+        if "model_path" not in opts:
+            raise ValueError("preprocess/masks.py: the 'portrait' backend needs option model_path (a segnet.pt)")
+        return PortraitBackend(scene_dir, opts["model_path"], venv=opts.get("venv"), device=opts.get("device", "cpu"),
+                               config=opts.get("portrait"))
     raise ValueError(f"preprocess/masks.py: unknown mask backend {backend!r}; use one of {BACKENDS}")
 
 
@@ -319,6 +329,8 @@ def compute_masks_dir(scene_dir: str | Path, out_dir: str | Path, backend: str =
         raise ValueError(f"{scene_dir}: only {len(kept)} of {len(views)} views have usable masks (need {min_views}); "
                          + "; ".join(dropped.values()))
     report = {"backend": backend, "views": kept, "dropped": dropped}
+    if backend == "portrait":  # per-view record of the refinement; views without a face (person-only fallback)
+        report.update(fallback_views=be.fallback_views, portrait_views=be.records, mediapipe=be.mediapipe_version)
     out.mkdir(parents=True, exist_ok=True)
     (out / "masks.json").write_text(json.dumps(report, indent=2))
     return report

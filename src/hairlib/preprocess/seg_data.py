@@ -274,6 +274,11 @@ class SynthConfig:
         p_skin, p_hair_tint, p_hair_streaks: re-tint of skin, hair; per-strand-like streaks.
         p_blur, p_resample, p_noise, p_jpeg: Gaussian blur, down-up resampling, sensor noise,
             JPEG re-encoding at quality ``jpeg_quality``.
+        p_light: a smooth illumination field over the whole image (a directional fall-off
+            times a vignette, gain 1 -+ ``light_strength``): the renderer's lights are fixed.
+        p_shot_noise: within the noise step, signal-dependent (shot) noise plus per-channel
+            (chroma) noise instead of plain Gaussian noise, as a small real sensor gives.
+        p_motion_blur: a short linear motion blur (3-7 px at 128 px) in a random direction.
     """
 
     p_portrait: float = 0.6
@@ -289,6 +294,10 @@ class SynthConfig:
     p_noise: float = 0.5
     p_jpeg: float = 0.4
     jpeg_quality: tuple[int, int] = (25, 90)
+    p_light: float = 0.4
+    light_strength: float = 0.35
+    p_shot_noise: float = 0.5
+    p_motion_blur: float = 0.1
 
 
 def _frame_matrix(cov: np.ndarray, rng: np.random.Generator, out_size: int, cfg: SynthConfig) -> tuple[np.ndarray, bool]:
@@ -377,6 +386,28 @@ def _clothes(person: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return cv2.GaussianBlur(m.astype(np.float32), (0, 0), 0.7)
 
 
+def _light_field(rng: np.random.Generator, n: int, strength: float) -> np.ndarray:
+    """(n, n) float32 gain about 1: a linear fall-off across a random direction times a radial
+    vignette, peak-to-peak at most about ``2 * strength``."""
+    yy, xx = (np.mgrid[0:n, 0:n].astype(np.float32) + 0.5) / n - 0.5
+    ang = float(rng.uniform(0, 2 * math.pi))
+    ramp = xx * math.cos(ang) + yy * math.sin(ang)  # in [-0.71, 0.71]
+    g = 1.0 + float(rng.uniform(0.3, 1.0)) * strength * 1.4 * ramp
+    g *= 1.0 - float(rng.uniform(0.0, 1.0)) * strength * (xx ** 2 + yy ** 2) * 2.0
+    return g.astype(np.float32)
+
+
+def _motion_kernel(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A normalised line kernel of length 3-7 px at n = 128 (scaled with n) at a random angle."""
+    length = max(2, int(round(float(rng.uniform(3, 7)) * n / 128)))
+    k = np.zeros((length | 1, length | 1), np.float32)
+    c = (length | 1) // 2
+    ang = float(rng.uniform(0, math.pi))
+    dx, dy = math.cos(ang) * c, math.sin(ang) * c
+    cv2.line(k, (int(round(c - dx)), int(round(c - dy))), (int(round(c + dx)), int(round(c + dy))), 1.0, 1)
+    return k / max(float(k.sum()), 1e-6)
+
+
 def synthesize_view(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, rng: np.random.Generator, out_size: int,
                     cfg: SynthConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One training example from a cached render: (out_size, out_size, 3) uint8 RGB and class map.
@@ -394,7 +425,8 @@ def synthesize_view(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, rng: np
     random background composited through the coverage; a clothed torso drawn over the bust but
     under the hair (hair coverage keeps the hair in front), labelled bust; skin re-tint (skin
     tones or arbitrary), hair re-tint (darker / warmer / ashier) and strand-aligned streaks;
-    horizontal flip; exposure, contrast, gamma, white balance; blur, resampling, noise, JPEG.
+    horizontal flip; illumination field; exposure, contrast, gamma, white balance; blur, motion
+    blur, resampling, noise (Gaussian, or shot + chroma), JPEG.
     """
     from hairlib.synth.render import BACKGROUND_RADIANCE, srgb_encode
 
@@ -441,18 +473,29 @@ def synthesize_view(rgb: np.ndarray, hair: np.ndarray, bust: np.ndarray, rng: np
     if rng.random() < 0.5:
         img, lab = img[:, ::-1], lab[:, ::-1]
     x = np.clip(img, 0, 1)
+    if rng.random() < cfg.p_light:
+        x = x * _light_field(rng, n, cfg.light_strength)[..., None]
     x = np.clip(x * rng.uniform(0.75, 1.25, 3).astype(np.float32) * rng.uniform(0.6, 1.5), 0, 1)
     m = x.mean()
     x = np.clip((x - m) * rng.uniform(0.7, 1.3) + m, 0, 1) ** rng.uniform(0.7, 1.4)
     x = np.ascontiguousarray(x, dtype=np.float32)
     if rng.random() < cfg.p_blur:
         x = cv2.GaussianBlur(x, (0, 0), float(rng.uniform(0.3, 1.2)))
+    if rng.random() < cfg.p_motion_blur:
+        x = cv2.filter2D(x, -1, _motion_kernel(rng, n), borderType=cv2.BORDER_REFLECT)
     if rng.random() < cfg.p_resample:
         f = float(rng.uniform(0.4, 0.8))
         small = cv2.resize(x, (max(8, round(n * f)),) * 2, interpolation=cv2.INTER_AREA)
         x = cv2.resize(small, (n, n), interpolation=cv2.INTER_LINEAR)
     if rng.random() < cfg.p_noise:
-        x = x + rng.normal(0, rng.uniform(0.005, 0.04), x.shape).astype(np.float32)
+        if rng.random() < cfg.p_shot_noise:  # shot noise ~ sqrt(signal), plus chroma noise at 1/4 resolution
+            shot = np.sqrt(np.clip(x, 0, 1) * float(rng.uniform(0.0002, 0.003)))
+            q = max(2, n // 4)
+            chroma = cv2.resize(rng.normal(0, rng.uniform(0.003, 0.02), (q, q, 3)).astype(np.float32), (n, n),
+                                interpolation=cv2.INTER_LINEAR)
+            x = x + shot * rng.standard_normal(x.shape).astype(np.float32) + chroma
+        else:
+            x = x + rng.normal(0, rng.uniform(0.005, 0.04), x.shape).astype(np.float32)
     out = np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
     if rng.random() < cfg.p_jpeg:
         q = int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1))

@@ -31,11 +31,12 @@ def visible_surface(coarse_dir: str | Path, scene_dir: str | Path, head_dir: str
 def coarse_metrics(coarse_dir: str | Path, surface_dir: str | Path, scene_dir: str | Path,
                    orientation_dir: str | Path, out_json: str | Path, subject: str) -> Path:
     """Rule ``coarse_metrics``: every Stage I figure of issue #13 for one synthetic subject
-    (``hairlib.coarse.evaluate.evaluate_coarse``), written atomically to ``out_json``."""
-    from ..coarse.evaluate import evaluate_coarse, write_metrics
+    (``hairlib.coarse.evaluate.evaluate_coarse``), written atomically to ``out_json`` (exactly the
+    table's columns) with ``<stem>_details.json`` beside it (one-way terms, counts, views, seconds)."""
+    from ..coarse.evaluate import evaluate_coarse_details, write_metrics
 
-    m = evaluate_coarse(coarse_dir, surface_dir, scene_dir, orientation_dir, subject=subject)
-    return write_metrics(m, out_json)
+    m, details = evaluate_coarse_details(coarse_dir, surface_dir, scene_dir, orientation_dir, subject=subject)
+    return write_metrics(m, out_json, details)
 
 
 def coarse_table(metrics_files: list[str | Path], out_csv: str | Path, out_md: str | Path,

@@ -1,0 +1,161 @@
+"""Stage I metrics (hairlib.coarse.evaluate) on analytic fixtures with known answers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+from scipy.spatial import cKDTree
+
+from hairlib.coarse.evaluate import (
+    COLUMNS, bust_chamfer_mm, coverage, mask_ious, orientation_median_deg, strand_points_tangents, tightness,
+    visible_in_depth, write_coarse_table,
+)
+from hairlib.coarse.grids import SDFGrid
+from hairlib.geometry.rigs import intrinsics, look_at
+from hairlib.io.scene_types import Camera
+from hairlib.surface.distance import MeshDistance
+from hairlib.surface.isosurface import sdf_mesh
+
+
+def sphere_grid(radius=0.1, n=64, half=0.14, center=(0.0, 0.0, 0.0), orientation=None) -> SDFGrid:
+    c = np.asarray(center, float)
+    ax = [np.linspace(c[a] - half, c[a] + half, n) for a in range(3)]
+    X = np.stack(np.meshgrid(*ax, indexing="ij"), -1)
+    sdf = torch.as_tensor((np.linalg.norm(X - c, axis=-1) - radius).astype(np.float32))
+    o = None if orientation is None else torch.as_tensor(np.broadcast_to(orientation, sdf.shape + (3,)).copy(),
+                                                          dtype=torch.float32)
+    return SDFGrid(sdf, torch.as_tensor(c - half, dtype=torch.float32), torch.as_tensor(c + half, dtype=torch.float32), o)
+
+
+def on_sphere(n, radius, seed=0):
+    v = np.random.default_rng(seed).normal(size=(n, 3))
+    return radius * v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_coverage_of_points_on_and_off_the_sphere():
+    g = sphere_grid()
+    mesh = sdf_mesh(g)
+    assert coverage(g, mesh, on_sphere(3000, 0.1), 0.002) == 1.0
+    assert coverage(g, mesh, on_sphere(3000, 0.05), 0.002) == 1.0  # inside
+    assert coverage(g, mesh, on_sphere(3000, 0.1015), 0.002) == 1.0  # 1.5 mm out
+    assert coverage(g, mesh, on_sphere(3000, 0.104), 0.002) == 0.0  # 4 mm out
+    half = np.concatenate([on_sphere(1000, 0.1), on_sphere(1000, 0.11, seed=1)])
+    assert coverage(g, mesh, half, 0.002) == 0.5
+
+
+def test_mesh_distance_is_exact_on_flat_faces():
+    box = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    rng = np.random.default_rng(0)
+    p = np.column_stack([rng.uniform(-0.08, 0.08, 500), rng.uniform(-0.08, 0.08, 500), np.full(500, 0.1 + 0.0123)])
+    d = MeshDistance(box, spacing=0.01)(p)
+    assert np.allclose(d, 0.0123, atol=1e-9)
+
+
+def camera(pos, size=128, fov=20.0) -> Camera:
+    R, t = look_at(np.asarray(pos, float), np.zeros(3), np.array([0.0, 1.0, 0.0]))
+    return Camera(intrinsics(size, size, fov), R, t, size, size)
+
+
+def disc_mask(cam: Camera, centre, radius) -> np.ndarray:
+    """Silhouette of a sphere seen from far away: a disc of angular radius asin(r / D)."""
+    uv, z = cam.project(np.asarray(centre, float)[None])
+    D = np.linalg.norm(cam.center - centre)
+    R = cam.K[0, 0] * math.tan(math.asin(radius / D))
+    vv, uu = np.mgrid[0:cam.height, 0:cam.width]
+    return (((uu - uv[0, 0]) ** 2 + (vv - uv[0, 1]) ** 2) <= R**2).astype(np.float32), R
+
+
+def disc_iou(R, d):
+    a = 2 * R**2 * math.acos(d / (2 * R)) - 0.5 * d * math.sqrt(4 * R**2 - d**2)
+    return a / (2 * math.pi * R**2 - a)
+
+
+def test_mask_iou_for_a_known_offset():
+    hair = trimesh.creation.icosphere(subdivisions=5, radius=0.1)
+    bust = trimesh.creation.icosphere(subdivisions=5, radius=0.1)
+    bust.apply_translation((0.0, -0.3, 0.0))
+    cam = camera((0.0, -0.15, 2.0), size=160, fov=20.0)
+    shift = 0.04  # the GT hair sphere sits 4 cm to the side
+    gt_hair, R = disc_mask(cam, (shift, 0.0, 0.0), 0.1)
+    gt_bust, _ = disc_mask(cam, (0.0, -0.3, 0.0), 0.1)
+    hiou, biou = mask_ious(hair, bust, [cam], [gt_hair], [gt_bust])
+    d_px = cam.project(np.array([[shift, 0.0, 0.0]]))[0][0, 0] - cam.project(np.zeros((1, 3)))[0][0, 0]
+    assert hiou == pytest.approx(disc_iou(R, abs(d_px)), abs=0.02)
+    assert 0.4 < hiou < 0.8
+    assert biou > 0.97
+    same, _ = mask_ious(hair, bust, [cam], [disc_mask(cam, (0, 0, 0), 0.1)[0]], [gt_bust])
+    assert same > 0.97
+
+
+def test_tightness_of_a_ball_filled_half_way():
+    g = sphere_grid(radius=0.1, n=64)
+    ax = np.arange(-0.05, 0.0501, 0.002)
+    X = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)
+    inner = X[np.linalg.norm(X, axis=1) <= 0.05]  # "strands" fill the inner ball of radius 5 cm
+    t = tightness(g, cKDTree(inner), 0.01)
+    assert t == pytest.approx(1 - 0.06**3 / 0.1**3, abs=0.03)  # farther than 1 cm: the shell 6..10 cm
+    full = X[np.linalg.norm(X, axis=1) <= 0.05] * 2.0  # spacing 4 mm over the whole ball: all within 1 cm
+    assert tightness(g, cKDTree(full), 0.01) < 0.01
+
+
+def test_orientation_error_is_undirected():
+    g = sphere_grid(orientation=np.array([1.0, 0.0, 0.0], np.float32))
+    p = on_sphere(200, 0.05)
+    a = np.radians(30.0)
+    tan = np.tile([math.cos(a), math.sin(a), 0.0], (200, 1))
+    tan[::2] *= -1  # flipped tangents are the same orientation
+    assert orientation_median_deg(g, p, tan) == pytest.approx(30.0, abs=0.1)
+    assert math.isnan(orientation_median_deg(sphere_grid(), p, tan))  # no beta: NaN, not a number made up
+
+
+def test_bust_chamfer_of_two_concentric_spheres():
+    pred = trimesh.creation.icosphere(subdivisions=5, radius=0.1)
+    gt = trimesh.creation.icosphere(subdivisions=5, radius=0.103)
+    cams = [camera((0.8 * math.sin(a), 0.0, 0.8 * math.cos(a)), size=96) for a in np.linspace(0, 2 * np.pi, 6, False)]
+    full = [np.ones((96, 96), np.float32)] * len(cams)
+    c, info = bust_chamfer_mm(pred, gt, cams, full, 20_000, 0)
+    assert c == pytest.approx(3.0, abs=0.15)
+    assert info["gt_visible_samples"] > 0.5 * 20_000
+    # a GT bust mask showing only the left half of every image: fewer samples count, same distance
+    left = np.zeros((96, 96), np.float32)
+    left[:, :48] = 1
+    c2, info2 = bust_chamfer_mm(pred, gt, cams, [left] * len(cams), 20_000, 0)
+    assert c2 == pytest.approx(3.0, abs=0.15) and info2["gt_visible_samples"] < info["gt_visible_samples"]
+
+
+def test_strand_points_and_depth_visibility():
+    from hairlib.io.strandset import StrandSet
+
+    s = StrandSet.from_list([np.array([[0.0, 0, 0], [0.01, 0, 0], [0.01, 0.02, 0]])])
+    P, T = strand_points_tangents(s, 0.001)
+    assert len(P) == 30 and np.allclose(T[:10], [1, 0, 0]) and np.allclose(T[10:], [0, 1, 0])
+    cam = camera((0.0, 0.0, 1.0), size=32)
+    depth = np.full((32, 32), 0.9)  # a wall 0.9 m in front of the camera hides the strand at 1.0 m
+    assert not visible_in_depth(P, [cam], [depth], 0.004).any()
+    assert visible_in_depth(P, [cam], [np.full((32, 32), 1.0)], 0.004).all()
+
+
+def test_coarse_table_columns_and_missing_values(tmp_path):
+    import json
+
+    rows = [dict(zip(COLUMNS, ("s2", 0.9, 0.95, 2.5, 0.97, 0.1, 12.0, None, 0.96, 0.91))),
+            dict(zip(COLUMNS, ("s1", 0.8, 0.9, 3.5, 0.9, 0.2, 20.0, 25.0, 0.9, 0.8)))]
+    files = []
+    for r in rows:
+        f = tmp_path / f"{r['subject']}.json"
+        f.write_text(json.dumps(r))
+        files.append(f)
+    write_coarse_table(files, tmp_path / "c.csv", tmp_path / "c.md", tmp_path / "c.tex")
+    import pandas as pd
+
+    df = pd.read_csv(tmp_path / "c.csv")
+    assert list(df.columns) == list(COLUMNS) and list(df["subject"]) == ["s1", "s2"]
+    assert "–" in (tmp_path / "c.md").read_text() and r"\toprule" in (tmp_path / "c.tex").read_text()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"subject": "x"}))
+    with pytest.raises(ValueError, match="missing key"):
+        write_coarse_table([bad], tmp_path / "d.csv", tmp_path / "d.md", tmp_path / "d.tex")

@@ -1,10 +1,9 @@
-"""Stage II, strand fitting: latent scalp texture, geometric, rendering and prior losses
-(paper Sec. 3.4)."""
+"""Stage II, strand fitting (paper Sec. 3.4): a latent scalp texture predicted by a U-Net, decoded by
+the frozen strand VAE into strands placed on the fitted scalp, fitted with geometric, rendering and
+diffusion-prior losses.
 
-from __future__ import annotations
-
-from pathlib import Path
-
-
-def fit_strands(coarse_dir: Path, surface: Path, head_dir: Path, prior_dir: Path, out_dir: Path, profile: str, device: str) -> None:
-    raise NotImplementedError("Stage II strand fitting is not built yet (no issue filed yet; see ARCHITECTURE.md)")
+Files by role: config (FineConfig, PROFILES, METHODS), texture (U-Net, positional encoding), decode
+(roots, differentiable decode + placement), losses (L_vol, L_chm, L_orient, L_prior), render_loss
+(L_render through hairlib.render), trainer (the loop, checkpoints, NaN guard), export (final strands),
+baselines (prior_sample, field_trace). The rule's entry function is hairlib.pipeline.fine:fine.
+"""

@@ -1,0 +1,163 @@
+"""Typed config of Stage II (strand fitting), its profiles and the named methods of the ablation table.
+
+Distances inside the losses are in *unit-sphere units* (the scene's NeuS normalisation,
+``scene.scale_mat``), as in the official code, so that the supplement's weights keep their meaning:
+positions are divided by the bounding sphere's radius before L_vol, L_chm and the L_orient
+threshold are evaluated. Everything written to disk is in metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+RenderMode = Literal["soft", "hard"]
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """Which terms of L_fine are on, and their weights (supplement, "Fine strand-based reconstruction")."""
+
+    vol: bool = True
+    """L_vol: mean relu(f_hair(p))^2 over strand points (points 2..L)."""
+    chm: bool = True
+    """L_chm: one-way Chamfer (squared distances) from K points of S to the nearest strand points."""
+    orient: bool = True
+    """L_orient: mean 1 - |b . beta(p)| over strand points near S."""
+    silhouette: bool = True
+    """L_mask: L1 between the rendered hair silhouette and the hair mask of one training view."""
+    rgb: bool = True
+    """L_rgb: masked L1 between the neural render and the image of that view."""
+    prior: bool = True
+    """L_prior: the diffusion prior's L_diff on random 32 x 32 sub-samplings of Z_geom."""
+    w_vol: float = 1.0
+    w_chm: float = 1.0
+    w_orient: float = 0.01
+    w_silhouette: float = 1e-5
+    """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
+    w_rgb: float = 1e-3
+    w_prior: float = 1e-3
+
+
+@dataclass(frozen=True)
+class FineConfig:
+    """Stage II sizes and switches. Defaults are the ``preview`` profile."""
+
+    losses: LossConfig = LossConfig()
+    """loss switches and weights."""
+    render_mode: RenderMode = "soft"
+    """'soft': the soft rasteriser (this paper); 'hard': hard rasterisation, gradients to the nearest
+    face only (the Neural Strands render loss, method ``render_ns``)."""
+    texture_resolution: int = 256
+    """R of the R x R latent textures over scalp UV (256 in the paper; the prior needs R = 8 x 32)."""
+    geometry_channels: int = 64
+    """channels of Z_geom (= the strand VAE's code size)."""
+    appearance_channels: int = 16
+    """channels of Z_app (the neural renderer's descriptors)."""
+    pe_frequencies: int = 6
+    """positional encoding of the constant UV grid: sin/cos at 2^0..2^(F-1) (6 in the paper)."""
+    unet_width: int = 16
+    """channels of the texture U-Net's first level (doubled per level)."""
+    unet_levels: int = 3
+    """down-sampling levels of the texture U-Net."""
+    unet_input_resolution: int = 64
+    """the U-Net runs on an S x S grid and its output is bilinearly up-sampled to R (S = R: no up-sampling)."""
+    num_roots: int = 100_000
+    """fixed roots sampled once over the scalp faces (area-uniform)."""
+    strands_per_iter: int = 1900
+    """N strands decoded per iteration, spread evenly over the scalp faces."""
+    iterations: int = 600
+    """optimisation steps."""
+    lr: float = 1e-3
+    milestones: tuple[int, ...] = (240, 360, 480)
+    """MultiStepLR milestones (the paper's 40k/60k/80k of 100k, scaled)."""
+    gamma: float = 0.5
+    chamfer_points: int = 10_000
+    """K points of S per iteration for L_chm."""
+    orient_threshold: float = 0.001
+    """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
+    prior_samples: int = 32
+    """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation."""
+    prior_start: int = 0
+    """first iteration with L_prior."""
+    render_start: int = 0
+    """first iteration with L_render."""
+    render_resolution: int = 256
+    """longest image side of the render loss, pixels (512 in the paper)."""
+    strand_width: float = 0.001
+    """hair-quad width, metres (the official quads: +-0.0005 scene units)."""
+    export_strands: int = 65_536
+    """strands decoded from the scalp texels at export (up to 65k, the texels on the scalp)."""
+    bust_trim_depth: float = 0.002
+    """exported strands are cut at their first point deeper than this inside f_bust, metres."""
+    checkpoint_every: int = 100
+    log_every: int = 10
+    seed: int = 0
+
+    def validate(self) -> None:
+        if self.texture_resolution % 8 or self.texture_resolution < 32:
+            raise ValueError(f"config key 'fine.texture_resolution': {self.texture_resolution} must be a multiple of 8, >= 32")
+        if self.texture_resolution % self.unet_input_resolution:
+            raise ValueError(f"config key 'fine.unet_input_resolution': {self.unet_input_resolution} must divide "
+                             f"texture_resolution {self.texture_resolution}")
+        if self.unet_input_resolution % (2 ** self.unet_levels):
+            raise ValueError(f"config key 'fine.unet_levels': 2^{self.unet_levels} must divide unet_input_resolution "
+                             f"{self.unet_input_resolution}")
+        for k in ("iterations", "strands_per_iter", "num_roots", "chamfer_points", "prior_samples",
+                  "checkpoint_every", "log_every", "export_strands", "render_resolution"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"config key 'fine.{k}': {getattr(self, k)} must be >= 1")
+        if self.strands_per_iter > self.num_roots:
+            raise ValueError(f"config key 'fine.strands_per_iter': {self.strands_per_iter} > num_roots {self.num_roots}")
+
+
+PROFILES = {
+    "test": FineConfig(texture_resolution=64, unet_width=8, unet_levels=2, unet_input_resolution=32,
+                       num_roots=4000, strands_per_iter=200, iterations=30, milestones=(12, 18, 24),
+                       chamfer_points=1000, prior_samples=2, render_resolution=64, export_strands=1000,
+                       checkpoint_every=10, log_every=5),
+    "preview": FineConfig(),
+    "paper": FineConfig(unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
+                        milestones=(40_000, 60_000, 80_000), render_resolution=512, checkpoint_every=5000,
+                        log_every=100, strand_width=0.001),
+}
+
+_GEOM = dict(silhouette=False, rgb=False, prior=False)
+
+#: Named methods: rows of the paper's Table 1 and its supplement table (overrides of ``losses`` and
+#: ``render_mode``). Baselines with no learning (``prior_sample``, ``field_trace``) are in BASELINES.
+METHODS: dict[str, dict] = {
+    "geom": {"losses": dict(_GEOM)},
+    "geom_no_chm": {"losses": dict(_GEOM, chm=False)},
+    "geom_no_vol": {"losses": dict(_GEOM, vol=False)},
+    "geom_no_orient": {"losses": dict(_GEOM, orient=False)},
+    "render_ns": {"losses": dict(_GEOM, silhouette=True, rgb=True), "render_mode": "hard"},
+    "rgb": {"losses": dict(_GEOM, rgb=True)},
+    "mask": {"losses": dict(_GEOM, silhouette=True)},
+    "fine_no_rgb": {"losses": dict(rgb=False)},
+    "fine_no_prior": {"losses": dict(prior=False)},
+    "fine": {},
+}
+BASELINES = ("prior_sample", "field_trace")
+ALL_METHODS = tuple(METHODS) + BASELINES
+
+
+def method_config(base: FineConfig, method: str) -> FineConfig:
+    """``base`` with the loss switches of ``method`` applied (other fields, e.g. weights, kept)."""
+    from hairlib.stage_config import override
+
+    if method in BASELINES:
+        return base
+    if method not in METHODS:
+        raise ValueError(f"fine method {method!r}: unknown; choose one of {list(ALL_METHODS)}")
+    spec = METHODS[method]
+    out = base
+    if "losses" in spec:
+        out = dataclasses.replace(out, losses=dataclasses.replace(base.losses, **spec["losses"]))
+    rest = {k: v for k, v in spec.items() if k != "losses"}
+    return override(out, rest, f"fine method {method}") if rest else out
+
+
+def uses_render(cfg: FineConfig) -> bool:
+    return cfg.losses.silhouette or cfg.losses.rgb

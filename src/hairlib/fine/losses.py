@@ -1,0 +1,81 @@
+"""Stage II losses (paper Sec. 3.4, supplement "Fine strand-based reconstruction").
+
+Strands p (N, L, 3) are world metres; the losses measure lengths in unit-sphere units (divided by
+``unit`` = the radius of the scene's NeuS bounding sphere, in metres), as the official code does, so
+the supplement's weights and the orientation threshold keep their meaning.
+
+* L_vol = mean_{i, l >= 2} relu(f_hair(p_i^l))^2  (the official code averages, the paper sums);
+* L_chm = mean_k ||x_k - p_k||^2, x_k K points of the visible surface S, p_k the nearest strand point
+  (chosen without gradients by a KD-tree, the distance then recomputed differentiably);
+* L_orient = mean_m (1 - |b_m . beta(p_m)|) over the strand points p_m (all but the last) whose
+  squared distance to S is at most ``threshold`` (0.001 unit-sphere units^2 in the official code),
+  b_m the unit direction of segment m;
+* L_prior: :func:`hairlib.prior.edm.prior_loss` on random 32 x 32 sub-samplings of Z_geom.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from hairlib.coarse.grids import SDFGrid
+
+
+def loss_vol(strands: torch.Tensor, f_hair: SDFGrid, unit: float) -> torch.Tensor:
+    """L_vol of (N, L, 3) metre strands against the hair SDF grid (metres)."""
+    sdf = f_hair.query(strands[:, 1:]) / unit
+    return torch.relu(sdf).pow(2).mean()
+
+
+def nearest_indices(queries: np.ndarray, points: np.ndarray, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest of (P, 3) ``points`` to each (K, 3) query: (distances (K,), indices (K,))."""
+    d, i = cKDTree(points).query(queries, workers=workers)
+    return d, i
+
+
+def loss_chamfer(surface_points: torch.Tensor, strands: torch.Tensor, unit: float) -> torch.Tensor:
+    """One-way Chamfer L_chm from (K, 3) points of S to the strand points (N, L, 3), all metres.
+
+    The root (point 1) is excluded as in the official code."""
+    pts = strands[:, 1:].reshape(-1, 3)
+    _, idx = nearest_indices(surface_points.detach().cpu().numpy(), pts.detach().cpu().numpy())
+    nearest = pts[torch.as_tensor(idx, device=pts.device)]
+    return ((surface_points.to(pts) - nearest) / unit).pow(2).sum(-1).mean()
+
+
+class SurfaceIndex:
+    """A KD-tree over all points of S (metres), for the orientation loss's proximity test."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self.points = np.asarray(points, np.float64)
+        if self.points.ndim != 2 or self.points.shape[1] != 3 or len(self.points) == 0:
+            raise ValueError(f"fine/losses.py: surface points must be (K, 3), K > 0, got {self.points.shape}")
+        self.tree = cKDTree(self.points)
+
+    def sq_distance(self, points: np.ndarray) -> np.ndarray:
+        return self.tree.query(np.asarray(points, np.float64).reshape(-1, 3))[0] ** 2
+
+
+def loss_orient(strands: torch.Tensor, f_hair: SDFGrid, surface: SurfaceIndex, unit: float,
+                threshold: float) -> tuple[torch.Tensor, int]:
+    """L_orient and the number M of strand points in it (0 gives a zero loss with a graph)."""
+    p = strands[:, :-1].reshape(-1, 3)
+    seg = (strands[:, 1:] - strands[:, :-1]).reshape(-1, 3)
+    near = surface.sq_distance(p.detach().cpu().numpy()) / unit ** 2 <= threshold
+    idx = torch.as_tensor(np.flatnonzero(near), device=p.device)
+    if len(idx) == 0:
+        return strands.sum() * 0.0, 0
+    b = seg[idx] / seg[idx].norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    beta = f_hair.beta(p[idx].detach())
+    return (1.0 - (b * beta).sum(-1).abs()).mean(), int(len(idx))
+
+
+def loss_prior(D, Z_geom: torch.Tensor, mask, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:
+    """L_prior on ``num_samples`` random sub-samplings of Z_geom (64, R, R) to 32 x 32 (factor R / 32)."""
+    from hairlib.prior.edm import prior_loss
+
+    R = int(Z_geom.shape[-1])
+    if R % 32:
+        raise ValueError(f"fine/losses.py: L_prior needs a texture size divisible by 32, got {R}")
+    return prior_loss(D, Z_geom, mask, generator=generator, num_samples=int(num_samples), factor=R // 32)

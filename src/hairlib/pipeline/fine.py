@@ -1,0 +1,191 @@
+"""Entry function of rule ``fine``: Stage II strand fitting of one subject with one named method
+(or one of the two no-learning baselines), writing ``results/{subject}/fine/{method}/``."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger("hairlib")
+
+
+def load_surface_points(surface_dir: str | Path) -> np.ndarray:
+    """(K, 3) float32 points of S (metres) from ``surface/points.npz``; ValueError naming the file."""
+    f = Path(surface_dir) / "points.npz"
+    if not f.is_file():
+        raise ValueError(f"{f}: no visible-surface points (rule surface writes them)")
+    with np.load(f) as z:
+        if "points" not in z.files:
+            raise ValueError(f"{f}: lacks key 'points'")
+        p = np.asarray(z["points"], np.float32)
+    if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.isfinite(p).all():
+        raise ValueError(f"{f}: key 'points' must be finite (K, 3) with K > 0, got {p.shape}")
+    return p
+
+
+def _run_key(cfg, method: str, inputs: list[Path]) -> str:
+    from ..prior.training import file_sha256
+    from ..stage_config import config_hash
+
+    h = hashlib.sha256(f"{method}|{config_hash(cfg)}".encode())
+    for p in inputs:
+        if p.is_file():
+            h.update(file_sha256(p).encode())
+    return h.hexdigest()[:12]
+
+
+def _preview(path: Path, strands, scene, views: tuple[int, ...] = (0, 4, 8), max_strands: int = 2000) -> None:
+    """Input images with the strands' points projected on them (one panel per view)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    from ..geometry.cameras import CameraBatch
+    from ..io.images import read_image
+
+    views = tuple(v for v in views if v < scene.num_views) or (0,)
+    cams = CameraBatch.from_cameras([scene.cameras[v] for v in views], "cpu")
+    sub = strands.subset(np.arange(min(max_strands, strands.num_strands))) if strands.num_strands else strands
+    fig, ax = plt.subplots(1, len(views), figsize=(4 * len(views), 4))
+    ax = np.atleast_1d(ax)
+    with torch.no_grad():
+        uv, _ = cams.project(torch.as_tensor(sub.points, dtype=torch.float32))
+    for k, v in enumerate(views):
+        ax[k].imshow(read_image(scene.image_paths[v]))
+        if len(sub.points):
+            ax[k].scatter(uv[k, :, 0], uv[k, :, 1], s=0.05, c="lime", alpha=0.4)
+        ax[k].set_title(f"view {scene.names[v]}: {strands.num_strands} strands")
+        ax[k].axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path, head_dir: str | Path,
+         vae_pt: str | Path, diffusion_pt: str | Path | None, out_dir: str | Path, *, method: str, cfg=None,
+         profile: str = "preview", device: str = "auto", masks_dir: str | Path | None = None) -> Path:
+    """Rule ``fine``: fit (or, for a baseline, build) the strands of one subject with ``method``.
+
+    Args:
+        cfg: the resolved :class:`hairlib.fine.config.FineConfig` (default: ``profile``'s); the method's
+            loss switches are applied on top.
+        masks_dir: ``results/{subject}/masks`` (the render loss's hair masks).
+    Writes ``out_dir``: strands.{hair,ply,usdc}, config.json, metrics.json, curves.csv, renders/,
+    checkpoints/ (the last checkpoint; the resumable run lives in ``fine/runs/<method>-<key>/``).
+    """
+    import torch
+
+    from ..coarse.grids import load_grid
+    from ..device import resolve_device
+    from ..fine.config import BASELINES, PROFILES, method_config, uses_render
+    from ..geometry.rays import bounding_sphere
+    from ..head import scene_to_metres
+    from ..io.scene import load_scene
+    from ..prior.textures import scalp_grid_full
+    from ..prior.vae import load_strand_vae
+    from ..stage_config import write_config
+
+    t0 = time.perf_counter()
+    cfg = method_config(cfg if cfg is not None else PROFILES[profile], method)
+    dev = resolve_device(device)
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    scene_dir, coarse_dir, head_dir, out_dir = Path(scene_dir), Path(coarse_dir), Path(head_dir), Path(out_dir)
+    scene = load_scene(scene_dir)
+    f = scene_to_metres(head_dir)
+    unit = float(bounding_sphere(scene.scale_mat)[1]) * f
+    from ..fine.decode import StrandDecoder, load_fitted_head, sample_scalp_roots
+    from ..fine.export import (decode_texture_strands, strand_stats, texel_roots, trim_inside_bust,
+                               write_strand_files)
+
+    head, verts = load_fitted_head(head_dir)
+    f_hair = load_grid(coarse_dir / "hair_sdf.npz", dev)
+    f_bust = load_grid(coarse_dir / "bust_sdf.npz", dev)
+    if f_hair.orientation is None:
+        raise ValueError(f"{coarse_dir / 'hair_sdf.npz'}: lacks the orientation field beta (key 'orientation')")
+    vae = load_strand_vae(vae_pt, dev)
+    needs_prior = method == "prior_sample" or (method not in BASELINES and cfg.losses.prior)
+    D = None
+    if needs_prior:
+        if diffusion_pt is None or not Path(diffusion_pt).is_file():
+            raise ValueError(f"fine method {method!r} needs the diffusion prior; {diffusion_pt} is missing")
+        from ..prior.train_diffusion import load_diffusion
+
+        D = load_diffusion(diffusion_pt, dev)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    try:
+        (tmp / "renders").mkdir()
+        (tmp / "checkpoints").mkdir()
+        summary: dict = {}
+        ex_roots = texel_roots(head, verts, cfg.texture_resolution)
+        if method == "prior_sample":
+            from ..fine.baselines import prior_sample
+
+            world = prior_sample(D, vae, head, verts, min(cfg.export_strands, len(ex_roots.points)), seed=cfg.seed)
+            arr = world.as_array()
+            (tmp / "curves.csv").write_text("step\n")
+        elif method == "field_trace":
+            from ..fine.baselines import field_trace
+
+            n = len(ex_roots.points)
+            if n > cfg.export_strands:
+                ex_roots = ex_roots.subset(torch.as_tensor(np.sort(np.random.default_rng(cfg.seed).choice(
+                    n, cfg.export_strands, replace=False))))
+            arr = field_trace(ex_roots, f_hair, num_points=int(vae.num_points)).as_array()
+            (tmp / "curves.csv").write_text("step\n")
+        else:
+            from ..fine.trainer import FineInputs, train_fine
+
+            roots = sample_scalp_roots(head, verts, cfg.num_roots, seed=cfg.seed).to(dev)
+            decoder = StrandDecoder(vae, roots)
+            mask = torch.as_tensor(scalp_grid_full(head, verts, cfg.texture_resolution).mask, device=dev)
+            surface = torch.as_tensor(load_surface_points(surface_dir), device=dev)
+            render_loss, render_modules = None, []
+            if uses_render(cfg):
+                from ..fine.render_loss import build_render_loss
+
+                render_loss, render_modules = build_render_loss(scene, masks_dir, coarse_dir, cfg, f, dev)
+            inputs = FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules)
+            key = _run_key(cfg, method, [Path(vae_pt), Path(diffusion_pt or ""), coarse_dir / "hair_sdf.npz",
+                                         Path(surface_dir) / "points.npz"])
+            run = out_dir.parent / "runs" / f"{method}-{key}"
+            model, summary = train_fine(inputs, decoder, cfg, run, D=D, device=dev)
+            with torch.no_grad():
+                Zg, _ = model.textures()
+                arr = decode_texture_strands(Zg, decoder, ex_roots, cfg.export_strands, cfg.seed).cpu().numpy()
+            shutil.copy2(run / "curves.csv", tmp / "curves.csv")
+            if (run / "curves.png").is_file():
+                shutil.copy2(run / "curves.png", tmp / "renders" / "curves.png")
+            last = sorted((run / "checkpoints").glob("ckpt_step*.pt"), key=lambda p: int(p.stem[9:]))
+            if last:
+                shutil.copy2(last[-1], tmp / "checkpoints" / last[-1].name)
+        strands = trim_inside_bust(arr, f_bust, cfg.bust_trim_depth)
+        if strands.num_strands == 0:
+            raise ValueError(f"fine method {method!r}: no strand left after trimming inside the bust")
+        write_strand_files(tmp, strands)
+        scalp_pts = scalp_grid_full(head, verts, 256).points
+        stats = strand_stats(strands, f_bust, scalp_pts[np.isfinite(scalp_pts[..., 0])])
+        _preview(tmp / "renders" / "strands_on_views.png", strands, scene)
+        write_config(cfg, tmp / "config.json")
+        metrics = {"method": method, "unit_m": unit, "device": str(dev), "training": summary, "strands": stats,
+                   "seconds": round(time.perf_counter() - t0, 2)}
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for item in sorted(tmp.iterdir(), key=lambda p: p.name == "strands.hair"):  # strands.hair last
+            dst = out_dir / item.name
+            if dst.is_dir():
+                shutil.rmtree(dst)
+            item.replace(dst)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    log.info("fine %s: %d strands in %s (%.1f s)", method, stats.get("num_strands", 0), out_dir, time.perf_counter() - t0)
+    return out_dir

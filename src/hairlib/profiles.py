@@ -60,6 +60,7 @@ def resolve(profile: str, stage: str, overrides: dict[str, Any] | None) -> dict[
 #: Stages with a frozen config dataclass: stage name -> module whose ``PROFILES`` dict maps each
 #: profile name to that stage's config instance (see :mod:`hairlib.stage_config`).
 STAGES: dict[str, str] = {
+    "fine": "hairlib.fine.config",
     "surface": "hairlib.surface.config",
 }
 

@@ -196,7 +196,7 @@ def predicted_strands(wildcards):
     return f"results/{wildcards.subject}/fine/{wildcards.method}/strands.hair"
 
 
-EVAL_METHODS = list(EVAL["baselines"])  # reconstruction methods join this list as their stages land
+EVAL_METHODS = list(EVAL["baselines"]) + list(EVAL.get("fine_methods", []))  # Stage II methods behind the switch
 EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if has_ground_truth(sid)]
 TABLE_OUTPUTS = (
     expand("results/tables/strands.{ext}", ext=["csv", "md", "tex"]) if EVAL_SUBJECTS and EVAL_METHODS else []

@@ -173,6 +173,12 @@ properties:
               type: integer
               minimum: 0
               default: 0
+        fine:
+          description: >
+            Stage II (rule fine, issue #16) overrides for this subject: keys of
+            hairlib.fine.config.FineConfig (iterations, strands_per_iter, texture_resolution,
+            losses: {vol, chm, orient, silhouette, rgb, prior, w_*}, ...); sizes default to the profile.
+          type: object
         video:
           description: >
             Frame selection and structure from motion of 'video' subjects (rules frames and colmap,
@@ -382,6 +388,17 @@ properties:
         type: integer
         minimum: 2
         default: 100
+      fine_methods:
+        description: >
+          Stage II methods (rule fine, issue #16) scored against ground truth beside the baselines:
+          any of geom, geom_no_chm, geom_no_vol, geom_no_orient, render_ns, rgb, mask, fine_no_rgb,
+          fine_no_prior, fine, prior_sample, field_trace. Empty or absent evaluates none.
+        type: array
+        items:
+          type: string
+          enum: [geom, geom_no_chm, geom_no_vol, geom_no_orient, render_ns, rgb, mask, fine_no_rgb,
+                 fine_no_prior, fine, prior_sample, field_trace]
+        uniqueItems: true
       max_strands:
         description: Strands per side at most (a seeded random subset above it); default from the profile.
         type: integer

@@ -1,0 +1,306 @@
+"""Differentiable soft rasteriser of triangle meshes in plain torch (PyTorch3D does not install here).
+
+Semantics follow PyTorch3D's ``rasterize_meshes`` + ``softmax_rgb_blend`` (FINDINGS.md):
+
+* distances are measured in PyTorch3D's NDC units: one pixel is ``2 / min(H, W)`` NDC units, so
+  ``blur_radius`` (a squared NDC distance, 1e-4 in the paper) and ``sigma`` mean what they mean
+  there. Per pixel and face, d = signed squared distance from the pixel centre to the face's
+  screen triangle (negative inside), kept if inside or d < blur_radius; the K nearest in depth
+  are kept (``faces_per_pixel``), chosen without gradients (:mod:`hairlib.render.binning`);
+* for those K faces the distance, the barycentrics and the depth are recomputed differentiably;
+  depth z is the camera-frame depth along the optical axis (scene units), interpolated with
+  screen barycentrics clipped to the face (PyTorch3D's default with blur; perspective correction
+  off as in the official Neural Haircut rasteriser, switchable);
+* p = sigmoid(-d / sigma); silhouette = 1 - prod_k (1 - p_k);
+  z_inv = (zfar - z) / (zfar - znear); w_k = p_k exp((z_inv_k - max_k z_inv) / gamma);
+  delta = max(exp((eps - max z_inv) / gamma), eps); features = (sum w c + delta bg) / (sum w + delta).
+  ``features`` is not multiplied by the silhouette (the official shader multiplies; do it yourself).
+
+The occluder (the bust) is opaque and contributes nothing itself: it is hard-rasterised first and
+every face behind its depth at a pixel is dropped there, before the K nearest are chosen (the
+official shader drops hair faces behind a head face in the K-list; here the occluder blocks only
+where it covers the pixel centre, and does not use up K slots).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from hairlib.geometry.cameras import CameraBatch
+from hairlib.render.binning import (barycentric, interpolate_depth, point_segment_dist2, point_triangle_dist2,
+                                    select_k_nearest)
+
+BLEND_EPS = 1e-10
+
+
+@dataclass
+class RasterOutput:
+    """What a rasterisation gives, for one view of H x W pixels with K faces per pixel.
+
+    features: (H, W, C) blended features (soft) or nearest-face features (hard); background
+        where no face.
+    silhouette: (H, W) soft coverage 1 - prod(1 - p) (soft), 0/1 coverage (hard).
+    depth: (H, W) depth of the nearest face at the pixel, scene units; -1 where empty.
+    face_idx: (H, W, K) int64 face indices sorted by depth, -1 where empty.
+    dists: (H, W, K) signed squared NDC distances (negative inside); 0 where empty.
+    zbuf: (H, W, K) depths, scene units; -1 where empty.
+    bary: (H, W, K, 3) barycentrics used for depth and features (clipped); 0 where empty.
+    probs: (H, W, K) sigmoid probabilities p; 0 where empty.
+    occluder_depth: (H, W) depth of the occluder, +inf where it does not cover; None without one.
+    """
+
+    features: torch.Tensor
+    silhouette: torch.Tensor
+    depth: torch.Tensor
+    face_idx: torch.Tensor
+    dists: torch.Tensor
+    zbuf: torch.Tensor
+    bary: torch.Tensor
+    probs: torch.Tensor
+    occluder_depth: torch.Tensor | None = None
+
+
+def camera_for_size(cam: CameraBatch, image_size: tuple[int, int]) -> CameraBatch:
+    """The camera rescaled to render ``image_size`` = (H, W) pixels (intrinsics scaled about pixel
+    corners, so that pixel centres at integers keep their meaning); the same camera if it matches."""
+    H, W = int(image_size[0]), int(image_size[1])
+    if H <= 0 or W <= 0:
+        raise ValueError(f"image_size must be positive (H, W), got {image_size}")
+    if int(cam.height[0]) == H and int(cam.width[0]) == W:
+        return cam
+    sx, sy = W / float(cam.width[0]), H / float(cam.height[0])
+    K = cam.K.clone()
+    K[:, 0, 0] *= sx
+    K[:, 0, 1] *= sx
+    K[:, 0, 2] = (K[:, 0, 2] + 0.5) * sx - 0.5
+    K[:, 1, 1] *= sy
+    K[:, 1, 2] = (K[:, 1, 2] + 0.5) * sy - 0.5
+    w = torch.full_like(cam.width, W)
+    h = torch.full_like(cam.height, H)
+    return CameraBatch(K, cam.R, cam.t, w, h)
+
+
+def _project(verts: torch.Tensor, cam: CameraBatch) -> tuple[torch.Tensor, torch.Tensor]:
+    c = cam.to(dtype=verts.dtype) if cam.K.dtype != verts.dtype else cam
+    uv, z = c.project(verts)
+    return uv[0], z[0]
+
+
+def _check(verts: torch.Tensor, faces: torch.Tensor, cam: CameraBatch, name: str) -> None:
+    if verts.dim() != 2 or verts.shape[-1] != 3:
+        raise ValueError(f"{name}: verts must be (V, 3), got {tuple(verts.shape)}")
+    if faces.dim() != 2 or faces.shape[-1] != 3 or faces.dtype not in (torch.int64, torch.int32):
+        raise ValueError(f"{name}: faces must be (F, 3) integer indices, got {tuple(faces.shape)} {faces.dtype}")
+    if faces.numel() and (int(faces.min()) < 0 or int(faces.max()) >= verts.shape[0]):
+        raise ValueError(f"{name}: face indices out of range [0, {verts.shape[0]})")
+    if len(cam) != 1:
+        raise ValueError(f"{name}: expected a CameraBatch with one view, got {len(cam)}")
+
+
+def _face_features(features: torch.Tensor | None, n_faces: int, n_verts: int,
+                   features_on: Literal["auto", "face", "vertex"], name: str) -> tuple[torch.Tensor | None, str]:
+    if features is None:
+        return None, "face"
+    if features.dim() != 2:
+        raise ValueError(f"{name}: features must be (F, C) or (V, C), got {tuple(features.shape)}")
+    n = features.shape[0]
+    if features_on == "auto":
+        if n == n_faces == n_verts:
+            raise ValueError(f"{name}: {n} features match both F and V; pass features_on='face' or 'vertex'")
+        features_on = "face" if n == n_faces else "vertex" if n == n_verts else "bad"
+    if features_on == "bad" or (features_on == "face" and n != n_faces) or (features_on == "vertex" and n != n_verts):
+        raise ValueError(f"{name}: features have {n} rows; expected F={n_faces} (per face) or V={n_verts} (per vertex)")
+    return features, features_on
+
+
+def occluder_depth_map(occluder_verts: torch.Tensor, occluder_faces: torch.Tensor, cam: CameraBatch,
+                       image_size: tuple[int, int], max_pairs: int = 1 << 20) -> torch.Tensor:
+    """(H, W) depth of an opaque mesh at every pixel centre (hard, no gradient), +inf where it
+    does not cover."""
+    H, W = int(image_size[0]), int(image_size[1])
+    cam = camera_for_size(cam, (H, W))
+    _check(occluder_verts, occluder_faces, cam, "occluder")
+    with torch.no_grad():
+        uv, z = _project(occluder_verts.detach(), cam)
+        _, zb = select_k_nearest(uv, z, occluder_faces.long(), H, W, 1, 0.0, clip_barycentric=False,
+                                 max_pairs=max_pairs)
+    return zb[:, 0].view(H, W)
+
+
+def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, inside_edges=None):
+    """Differentiable per-(pixel, slot) geometry for the valid slots of ``face_idx`` (HW, K):
+    flat slot index, face, face vertices, signed squared distance (px^2), depth, barycentrics.
+
+    The per-face screen data (vertex uv and depth, outline edge ends) is packed into one (F, D)
+    table first and gathered once per slot: one contiguous gather forward, one index_add backward."""
+    uv, z = _project(verts, cam)
+    valid = face_idx >= 0
+    flat = valid.view(-1).nonzero().squeeze(1)
+    f = face_idx.view(-1)[flat]
+    pix = torch.div(flat, face_idx.shape[1], rounding_mode="floor")
+    px = (pix % W).to(verts.dtype)
+    py = torch.div(pix, W, rounding_mode="floor").to(verts.dtype)
+    uvT, zT = uv.T.contiguous(), z[None]
+    cols = [uvT[:, faces.T].reshape(6, -1), zT[:, faces.T].reshape(3, -1)]  # u0 u1 u2 v0 v1 v2, z0 z1 z2
+    if inside_edges is not None:  # (E * 4, F): ax bx ay by per edge
+        cols.append(uvT[:, inside_edges.permute(1, 2, 0)].transpose(0, 1).reshape(-1, faces.shape[0]))
+    table = torch.cat(cols, 0)  # (D, F)
+    rows = table.index_select(1, f).unbind(0)  # D tensors of (M,); unbind: one stack in backward
+    vx, vy, vz = (rows[0], rows[1], rows[2]), (rows[3], rows[4], rows[5]), (rows[6], rows[7], rows[8])
+    b = barycentric(px, py, vx, vy)
+    inside = (b[0] > 0) & (b[1] > 0) & (b[2] > 0)
+    d2 = point_triangle_dist2(px, py, vx, vy)
+    if inside_edges is not None:  # inside: distance to the primitive's outline, not the triangle's
+        d_in = None
+        for e in range(inside_edges.shape[1]):
+            ax, bx, ay, by = rows[9 + 4 * e], rows[10 + 4 * e], rows[11 + 4 * e], rows[12 + 4 * e]
+            d = point_segment_dist2(px, py, ax, ay, bx, by)
+            d_in = d if d_in is None else torch.minimum(d_in, d)
+        d2 = torch.where(inside, d_in, d2)
+    zp, bw = interpolate_depth(b, vz, perspective_correct, clip)
+    return flat, f, faces[f], torch.where(inside, -d2, d2), zp, torch.stack(bw, -1)
+
+
+def _dense(flat: torch.Tensor, values: torch.Tensor, n: int, fill: float) -> torch.Tensor:
+    out = values.new_full((n,) + tuple(values.shape[1:]), fill)
+    return out.index_put((flat,), values)
+
+
+def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBatch, image_size: tuple[int, int], *,
+                   faces_per_pixel: int = 16, blur_radius: float = 1e-4, sigma: float = 1e-5, gamma: float = 1e-5,
+                   features: torch.Tensor | None = None, features_on: Literal["auto", "face", "vertex"] = "auto",
+                   occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
+                   background: torch.Tensor | None = None, znear: float = 0.1, zfar: float = 10.0,
+                   perspective_correct: bool = False, inside_edges: torch.Tensor | None = None,
+                   max_pairs: int = 1 << 20) -> RasterOutput:
+    """Soft-rasterise a triangle mesh seen by one camera (PyTorch3D semantics, module docstring).
+
+    Args:
+        verts_world: (V, 3) vertices, world frame, scene units; gradients flow to them.
+        faces: (F, 3) int64 vertex indices.
+        cam: CameraBatch of one view (OpenCV); rescaled to ``image_size`` if its size differs.
+        image_size: (H, W) pixels.
+        faces_per_pixel: K.
+        blur_radius: squared NDC distance within which a face outside a pixel still counts.
+        sigma: sharpness of p = sigmoid(-d / sigma), squared NDC units.
+        gamma: depth softmax temperature on z_inv (unitless).
+        features: (F, C) per-face or (V, C) per-vertex features (barycentric interpolation);
+            ``features_on`` disambiguates when F == V. None: C = 0.
+        occluder_verts, occluder_faces: optional opaque mesh (world frame) that hides faces behind it.
+        background: (C,) feature of the background (zeros by default).
+        znear, zfar: depth range of z_inv, scene units (official: 0.1, 10).
+        perspective_correct: perspective-correct barycentrics (off in the official rasteriser).
+        inside_edges: optional (F, E, 2) vertex-index pairs; a pixel inside a face then measures
+            its (negative) distance to these edges instead of the triangle's own edges, e.g. the
+            ribbon outline of :func:`hairlib.render.quads.strand_inside_edges` (no seam along the
+            quad diagonals and segment joints). Selection and outside distances are unchanged.
+        max_pairs: memory bound of the selection, in (face, pixel) candidate pairs per chunk.
+    Returns:
+        RasterOutput (see its docstring).
+    """
+    H, W = int(image_size[0]), int(image_size[1])
+    cam = camera_for_size(cam, (H, W))
+    _check(verts_world, faces, cam, "soft_rasterize")
+    if faces_per_pixel < 1 or blur_radius < 0 or sigma <= 0 or gamma <= 0 or not zfar > znear:
+        raise ValueError(f"soft_rasterize: bad settings faces_per_pixel={faces_per_pixel}, blur_radius={blur_radius}, "
+                         f"sigma={sigma}, gamma={gamma}, znear={znear}, zfar={zfar}")
+    faces = faces.long()
+    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "soft_rasterize")
+    C = 0 if feats is None else feats.shape[1]
+    ndc_per_px = 2.0 / min(H, W)
+    occ = None
+    if occluder_verts is not None or occluder_faces is not None:
+        if occluder_verts is None or occluder_faces is None:
+            raise ValueError("soft_rasterize: pass both occluder_verts and occluder_faces")
+        occ = occluder_depth_map(occluder_verts, occluder_faces, cam, (H, W), max_pairs)
+    K, HW = faces_per_pixel, H * W
+    with torch.no_grad():
+        uv0, z0 = _project(verts_world.detach(), cam)
+        face_idx, _ = select_k_nearest(uv0, z0, faces, H, W, K, blur_radius / ndc_per_px ** 2,
+                                       perspective_correct=perspective_correct, clip_barycentric=blur_radius > 0,
+                                       depth_limit=None if occ is None else occ.view(-1), max_pairs=max_pairs)
+    if inside_edges is not None and (inside_edges.dim() != 3 or inside_edges.shape[0] != faces.shape[0]
+                                     or inside_edges.shape[2] != 2):
+        raise ValueError(f"soft_rasterize: inside_edges must be (F={faces.shape[0]}, E, 2), got "
+                         f"{tuple(inside_edges.shape)}")
+    flat, f, fv, d_px, zp, bw = _gather_pairs(verts_world, faces, cam, H, W, face_idx, perspective_correct,
+                                              blur_radius > 0, None if inside_edges is None else inside_edges.long())
+    d = d_px * ndc_per_px ** 2  # squared NDC distance, negative inside
+    p = torch.sigmoid(-d / sigma)
+    n = HW * K
+    probs = _dense(flat, p, n, 0.0).view(HW, K)
+    zbuf = _dense(flat, zp, n, -1.0).view(HW, K)
+    valid = face_idx >= 0
+    # softmax_rgb_blend (PyTorch3D), the K axis last
+    alpha = torch.prod(1.0 - probs, dim=-1)
+    z_inv = (zfar - zbuf) / (zfar - znear) * valid
+    z_inv_max = z_inv.amax(-1, keepdim=True).clamp(min=BLEND_EPS)
+    w = probs * torch.exp((z_inv - z_inv_max) / gamma)
+    delta = torch.exp((BLEND_EPS - z_inv_max) / gamma).clamp(min=BLEND_EPS)
+    denom = w.sum(-1, keepdim=True) + delta  # (HW, 1)
+    if C:
+        bg = (torch.zeros(C, dtype=feats.dtype, device=feats.device) if background is None
+              else torch.as_tensor(background, dtype=feats.dtype, device=feats.device).reshape(C))
+        if on == "vertex":
+            c = (bw.unsqueeze(-1) * feats[fv]).sum(1)  # (M, C)
+        else:
+            c = feats[f]
+        wc = w.view(-1)[flat].unsqueeze(-1) * c
+        num = torch.zeros(HW, C, dtype=wc.dtype, device=wc.device).index_add(
+            0, torch.div(flat, K, rounding_mode="floor"), wc)
+        out_feat = (num + delta * bg) / denom
+    else:
+        out_feat = verts_world.new_zeros(HW, 0)
+    depth = torch.where(valid[:, 0], zbuf[:, 0], torch.full_like(zbuf[:, 0], -1.0))
+    return RasterOutput(
+        features=out_feat.view(H, W, C), silhouette=(1.0 - alpha).view(H, W), depth=depth.view(H, W),
+        face_idx=face_idx.view(H, W, K), dists=_dense(flat, d, n, 0.0).view(H, W, K), zbuf=zbuf.view(H, W, K),
+        bary=_dense(flat, bw, n, 0.0).view(H, W, K, 3), probs=probs.view(H, W, K), occluder_depth=occ)
+
+
+def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBatch, image_size: tuple[int, int], *,
+                   features: torch.Tensor | None = None, features_on: Literal["auto", "face", "vertex"] = "auto",
+                   occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
+                   background: torch.Tensor | None = None, perspective_correct: bool = False,
+                   max_pairs: int = 1 << 20) -> RasterOutput:
+    """Hard z-buffer rasterisation (K = 1, no blur): per pixel the nearest face containing its
+    centre. ``features`` (H, W, C) are that face's features (barycentric interpolation of
+    per-vertex ones), differentiable in the features and, through the barycentrics, in the
+    vertices; ``silhouette`` is the 0/1 coverage. Arguments as :func:`soft_rasterize`."""
+    H, W = int(image_size[0]), int(image_size[1])
+    cam = camera_for_size(cam, (H, W))
+    _check(verts_world, faces, cam, "hard_rasterize")
+    faces = faces.long()
+    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "hard_rasterize")
+    C = 0 if feats is None else feats.shape[1]
+    occ = None
+    if occluder_verts is not None or occluder_faces is not None:
+        if occluder_verts is None or occluder_faces is None:
+            raise ValueError("hard_rasterize: pass both occluder_verts and occluder_faces")
+        occ = occluder_depth_map(occluder_verts, occluder_faces, cam, (H, W), max_pairs)
+    HW = H * W
+    with torch.no_grad():
+        uv0, z0 = _project(verts_world.detach(), cam)
+        face_idx, _ = select_k_nearest(uv0, z0, faces, H, W, 1, 0.0, perspective_correct=perspective_correct,
+                                       clip_barycentric=False, depth_limit=None if occ is None else occ.view(-1),
+                                       max_pairs=max_pairs)
+    flat, f, fv, d_px, zp, bw = _gather_pairs(verts_world, faces, cam, H, W, face_idx, perspective_correct, False)
+    valid = face_idx[:, 0] >= 0
+    if C:
+        bg = (torch.zeros(C, dtype=feats.dtype, device=feats.device) if background is None
+              else torch.as_tensor(background, dtype=feats.dtype, device=feats.device).reshape(C))
+        c = (bw.unsqueeze(-1) * feats[fv]).sum(1) if on == "vertex" else feats[f]
+        out_feat = bg.expand(HW, C).contiguous().index_put((flat,), c)
+    else:
+        out_feat = verts_world.new_zeros(HW, 0)
+    ndc2 = (2.0 / min(H, W)) ** 2
+    return RasterOutput(
+        features=out_feat.view(H, W, C), silhouette=valid.to(verts_world.dtype).view(H, W),
+        depth=_dense(flat, zp, HW, -1.0).view(H, W), face_idx=face_idx.view(H, W, 1),
+        dists=_dense(flat, d_px * ndc2, HW, 0.0).view(H, W, 1), zbuf=_dense(flat, zp, HW, -1.0).view(H, W, 1),
+        bary=_dense(flat, bw, HW, 0.0).view(H, W, 1, 3), probs=valid.to(verts_world.dtype).view(H, W, 1),
+        occluder_depth=occ)

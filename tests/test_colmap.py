@@ -19,7 +19,7 @@ from hairlib.io.scene import load_scene
 from hairlib.io.scene_types import Camera
 from hairlib.preprocess.colmap import camera_to_opencv, run_sfm, sequential_pairs
 from hairlib.preprocess.normalise import build_video_scene, normalise_scene
-from hairlib.synth.cameras import intrinsics, look_at
+from hairlib.geometry.rigs import intrinsics, look_at
 from hairlib.synth.video import cached_orbit_video
 
 

@@ -14,7 +14,7 @@ import trimesh
 
 from hairlib.head.flame_io import load_flame, read_flame_pickle, read_landmark_embedding, read_scalp
 from hairlib.head.lbs import HeadLayer
-from hairlib.head.model import load_head_model
+from hairlib.head.loading import load_head_model
 
 V_SUB = 2  # icosphere subdivisions: 162 vertices, 320 faces
 

@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hairlib.head.fit import fit_head, triangulate, umeyama, write_head_fit
+from hairlib.geometry.similarity import umeyama
+from hairlib.head.fit import fit_head, fit_head_dir, triangulate, write_head_fit
 from hairlib.head.template import template_head
 from hairlib.io.scene import load_scene
 from hairlib.io.scene_types import Camera
-from hairlib.preprocess.landmarks import Landmarks, synthetic_landmarks
+from hairlib.io.landmarks import Landmarks, save_landmarks
+from hairlib.preprocess.landmarks import synthetic_landmarks
 from hairlib.synth.subject import SyntheticSubjectConfig, generate_subject
 
 HEAD_Y = -0.12  # model-frame height below which the template is neck/torso (not in FLAME's head)
@@ -27,6 +29,7 @@ def subject(tmp_path_factory):
     generate_subject(root, cfg)
     scene = load_scene(root)
     lmk = synthetic_landmarks(scene, noise_px=2.0, seed=0)
+    save_landmarks(root / "landmarks", lmk)
     return scene, lmk, np.load(root / "gt" / "head.npz")
 
 
@@ -52,8 +55,8 @@ def test_triangulate_and_umeyama_known_answer(rng):
     Xt, ok = triangulate(P, uv, w)
     assert not ok[5] and ok.sum() == 67 and np.allclose(Xt[ok], X[ok], atol=1e-9)
     Rg = Rotation.from_rotvec([0.3, -1.0, 0.5]).as_matrix()
-    R, s, t = umeyama(X, 1.7 * X @ Rg.T + [1, 2, 3])
-    assert np.allclose(R, Rg) and np.isclose(s, 1.7) and np.allclose(t, [1, 2, 3])
+    sim = umeyama(X, 1.7 * X @ Rg.T + [1, 2, 3])
+    assert np.allclose(sim.R, Rg) and np.isclose(sim.s, 1.7) and np.allclose(sim.t, [1, 2, 3])
 
 
 def test_accuracy_on_synthetic_subject(subject, fitted):
@@ -171,3 +174,24 @@ def test_sfm_scene_scale_direction(subject, tmp_path):
     odd = type(scene)(scene.names, cams, scene.image_paths, root=scene.root, meta={"scene_units": "mm"})
     with pytest.raises(ValueError, match="scene.json: key 'scene_units'"):
         fit_head(odd, lmk, template_head())
+
+
+def test_silhouette_masks_come_from_the_masks_folder(subject, tmp_path):
+    """The silhouette term reads results/{subject}/masks/{bust,person}/ (the masks rule's output) and
+    nothing else: a missing view file stops the fit naming the view and the file, before fitting."""
+    import shutil
+
+    scene, lmk, _ = subject
+    root = scene.root
+    masks = tmp_path / "masks"
+    for kind, src in (("bust", scene.bust_mask_paths), ("person", scene.bust_mask_paths)):
+        (masks / kind).mkdir(parents=True)
+        for p in src:
+            shutil.copy(p, masks / kind / p.name)
+    (masks / "person" / "003.png").unlink()
+    with pytest.raises(ValueError, match=r"view 003: person mask .*masks/person/003\.png not found"):
+        fit_head_dir(root, root / "landmarks", tmp_path / "head", masks_dir=masks, silhouette=True, device="cpu")
+    with pytest.raises(ValueError, match="needs masks_dir"):
+        fit_head_dir(root, root / "landmarks", tmp_path / "head", masks_dir=None, silhouette=True, device="cpu")
+    with pytest.raises(ValueError, match="silhouette=True needs bust_masks and person_masks"):
+        fit_head(scene, lmk, template_head(), silhouette=True)

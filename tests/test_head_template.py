@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from hairlib.head.model import HeadModel, load_head_model
+from hairlib.head.loading import load_head_model
+from hairlib.head.model import HeadModel
 from hairlib.head.template import build_template_head, template_head, uv_signed_areas
 
 # iBUG-68 mirror pairs (subject's right <-> left); self-symmetric points map to themselves

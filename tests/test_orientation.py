@@ -250,16 +250,17 @@ def test_bad_inputs():
 
 def test_compute_orientation_dir(tmp_path: Path):
     scene = tmp_path / "scene"
+    masks = tmp_path / "masks"  # the masks rule's output, the only mask input
     (scene / "images").mkdir(parents=True)
-    (scene / "masks" / "hair").mkdir(parents=True)
+    (masks / "hair").mkdir(parents=True)
     for i, a in enumerate((0.2, 1.3)):
         g = (grating(a, 40, 56) * 255).astype(np.uint8)
         cv2.imwrite(str(scene / "images" / f"{i:03d}.png"), np.repeat(g[:, :, None], 3, axis=2))
         m = np.zeros((40, 56), np.uint8)
         m[5:35, 10:50] = 255
-        cv2.imwrite(str(scene / "masks" / "hair" / f"{i:03d}.png"), m)
+        cv2.imwrite(str(masks / "hair" / f"{i:03d}.png"), m)
     out = tmp_path / "orient"
-    compute_orientation_dir(scene, out)
+    compute_orientation_dir(scene, out, masks_dir=masks)
     for i, a in enumerate((0.2, 1.3)):
         om = load_orientation(out / f"{i:03d}.npz")
         assert om.shape == (40, 56)
@@ -270,15 +271,36 @@ def test_compute_orientation_dir(tmp_path: Path):
         assert png.shape == (40, 56, 3) and png[0, 0].max() == 0
     (scene / "images" / "002.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
     with pytest.raises(ValueError, match="002.png"):
-        compute_orientation_dir(scene, out)
+        compute_orientation_dir(scene, out, masks_dir=masks)
     with pytest.raises(ValueError, match="missing images folder"):
-        compute_orientation_dir(tmp_path / "nowhere", out)
+        compute_orientation_dir(tmp_path / "nowhere", out, masks_dir=masks)
+
+
+def test_compute_orientation_dir_missing_mask_names_view(tmp_path: Path):
+    """A view without its hair mask in the masks folder stops the run (no silent unmasked map);
+    a scene-folder mask is not a substitute; a mask of the wrong size is named too."""
+    scene, masks = tmp_path / "scene", tmp_path / "masks"
+    (scene / "images").mkdir(parents=True)
+    (scene / "masks" / "hair").mkdir(parents=True)
+    (masks / "hair").mkdir(parents=True)
+    for i in range(2):
+        g = (grating(0.5, 32, 32) * 255).astype(np.uint8)
+        cv2.imwrite(str(scene / "images" / f"{i:03d}.png"), g)
+        cv2.imwrite(str(scene / "masks" / "hair" / f"{i:03d}.png"), np.full((32, 32), 255, np.uint8))
+    cv2.imwrite(str(masks / "hair" / "000.png"), np.full((32, 32), 255, np.uint8))
+    with pytest.raises(ValueError, match=r"view 001: hair mask .*masks/hair/001\.png not found"):
+        compute_orientation_dir(scene, tmp_path / "o", masks_dir=masks)
+    cv2.imwrite(str(masks / "hair" / "001.png"), np.full((16, 32), 255, np.uint8))
+    with pytest.raises(ValueError, match=r"view 001: hair mask .*001\.png is 32x16"):
+        compute_orientation_dir(scene, tmp_path / "o", masks_dir=masks)
+    with pytest.raises(ValueError, match="masks folder not found"):
+        compute_orientation_dir(scene, tmp_path / "o", masks_dir=tmp_path / "none")
 
 
 def _front_plane_camera(w: int = 80, h: int = 64):
     """Camera on +z at 0.5 m looking at the origin (world +x right, +y up in the image)."""
     from hairlib.io.scene_types import Camera
-    from hairlib.synth.cameras import intrinsics, look_at
+    from hairlib.geometry.rigs import intrinsics, look_at
 
     R, t = look_at((0.0, 0.0, 0.5), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0))
     return Camera(K=intrinsics(w, h, 40.0), R=R, t=t, width=w, height=h)

@@ -9,7 +9,8 @@ from scipy.ndimage import maximum_filter
 
 from hairlib.io.scene_types import Camera
 from hairlib.io.strandset import StrandSet
-from hairlib.synth.cameras import camera_rig, distance_for_sphere, intrinsics, look_at
+from hairlib.geometry.rigs import distance_for_sphere, intrinsics, look_at
+from hairlib.synth.cameras import camera_rig
 from hairlib.synth.render import (
     MELANIN_GROUPS, default_strand_radius, melanin_groups, multijitter_count, render_views, write_curve_file,
 )

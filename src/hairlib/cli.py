@@ -23,14 +23,13 @@ from . import __version__
 
 def _cmd_synth(a: argparse.Namespace) -> int:
     from .pipeline.scene import synthetic_subject
-    from .profiles import resolve
+    from .profiles import stage_config
 
-    settings = resolve(a.profile, "synthetic", {
+    cfg = stage_config("synthetic", a.profile, {
         "num_views": a.views, "width": a.width or a.size, "height": a.height or a.size,
-        "num_strands": a.strands, "spp": a.spp})
-    settings.update(style=a.style, length=a.length, parting=a.parting, seed=a.seed, rig=a.rig,
-                    hair_color=a.hair_color)
-    out = synthetic_subject(a.out, settings, layout=a.layout)
+        "num_strands": a.strands, "spp": a.spp, "style": a.style, "length": a.length, "parting": a.parting,
+        "seed": a.seed, "layout": a.rig, "hair_color": a.hair_color})
+    out = synthetic_subject(a.out, cfg, layout=a.layout)
     print(f"wrote {a.layout} folder {out}")
     return 0
 
@@ -127,7 +126,10 @@ def _cmd_landmarks(a: argparse.Namespace) -> int:
 def _cmd_fit_head(a: argparse.Namespace) -> int:
     from .pipeline.preprocess import head_fit
 
-    head_fit(a.scene, a.landmarks, a.out, {"model": a.model, "silhouette": a.silhouette}, device=a.device)
+    if a.silhouette and a.masks is None:
+        raise SystemExit("hairlib fit-head: --silhouette needs --masks DIR (the folder written by 'hairlib masks')")
+    head_fit(a.scene, a.landmarks, a.out, {"model": a.model, "silhouette": a.silhouette}, masks_dir=a.masks,
+             device=a.device)
     print(f"head fit written to {a.out} (fit.json, head.obj, scalp.obj, preview.png)")
     return 0
 
@@ -204,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("landmarks", type=Path, help="folder written by 'hairlib landmarks'")
     f.add_argument("out", type=Path)
     f.add_argument("--model", default="template", help="'template' or a FLAME generic_model.pkl / .npz")
-    f.add_argument("--silhouette", action="store_true", help="add the bust-mask silhouette term")
+    f.add_argument("--silhouette", action="store_true", help="add the bust-mask silhouette term (needs --masks)")
+    f.add_argument("--masks", type=Path, default=None, help="folder written by 'hairlib masks' (bust/, person/)")
     f.add_argument("--device", default="auto")
     f.set_defaults(func=_cmd_fit_head)
 

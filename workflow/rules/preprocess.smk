@@ -5,6 +5,7 @@
 rule orientation:
     input:
         scene="results/{subject}/scene",
+        masks="results/{subject}/masks",
     output:
         maps=directory("results/{subject}/orientation"),
     params:
@@ -44,6 +45,7 @@ rule head:
     input:
         scene="results/{subject}/scene",
         landmarks="results/{subject}/landmarks",
+        masks="results/{subject}/masks",
     output:
         head=directory("results/{subject}/head"),
     params:
@@ -57,6 +59,7 @@ rule head:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        gpu=1,
     script:
         "../scripts/head.py"
 
@@ -78,6 +81,7 @@ rule masks:
     threads: 1
     resources:
         mem_mb=2000,
+        gpu=1,
     script:
         "../scripts/masks.py"
 
@@ -86,15 +90,14 @@ rule segnet:
     output:
         model="results/models/segnet.pt",
     params:
-        profile=PROFILE,
+        config=stage_params("segnet", {"seed": config["seed"]}),
         device=config["device"],
-        seed=config["seed"],
         code=entry_hash("hairlib.pipeline.preprocess:segnet"),
     log:
         "logs/segnet/model.log",
     benchmark:
         "results/benchmarks/segnet/model.tsv"
-    threads: workflow.cores
+    threads: 1  # OpenMP spin: 1 thread trained ~16x faster than 2 on the shared 2-core CPU (train_segnet)
     resources:
         mem_mb=6000,
         gpu=1,

@@ -4,4 +4,4 @@ from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 head_fit(snakemake.input.scene, snakemake.input.landmarks, snakemake.output.head, dict(snakemake.params.model),
-         device=snakemake.params.device)
+         masks_dir=snakemake.input.masks, device=snakemake.params.device, threads=snakemake.threads)

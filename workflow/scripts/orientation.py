@@ -3,4 +3,4 @@ from hairlib.pipeline.preprocess import orientation
 from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
-orientation(snakemake.input.scene, snakemake.output.maps)
+orientation(snakemake.input.scene, snakemake.output.maps, masks_dir=snakemake.input.masks, threads=snakemake.threads)

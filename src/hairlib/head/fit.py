@@ -53,15 +53,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from hairlib.geometry.cameras import CameraBatch
+from hairlib.geometry.similarity import umeyama
 from hairlib.head.lbs import HeadLayer, batch_rodrigues
 from hairlib.head.model import HeadModel
+from hairlib.head.transform import (  # noqa: F401 - re-exported: the metric scale's readers
+    SCENE_UNITS, TRANSFORM_FILE, points_to_metres, read_transform, scene_to_metres, strands_to_metres,
+)
+from hairlib.io.landmarks import Landmarks
 from hairlib.io.scene_types import Scene
-from hairlib.preprocess.landmarks import Landmarks
 
 log = logging.getLogger("hairlib.head")
 MIN_POINTS_PER_VIEW = 4
-TRANSFORM_FILE = "transform.json"
-SCENE_UNITS = ("m", "sfm")
 #: a metric scene whose fitted head is this far from the model's size (|1/s - 1|) is warned about
 METRIC_SCALE_WARN = 0.15
 
@@ -166,17 +169,6 @@ def triangulate(P: np.ndarray, uv: np.ndarray, w: np.ndarray) -> tuple[np.ndarra
     return X, ok
 
 
-def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """Similarity dst ~ s R src + t (least squares, Umeyama 1991). Returns R (3, 3), s, t (3,)."""
-    ms, md = src.mean(0), dst.mean(0)
-    a, b = src - ms, dst - md
-    U, S, Vt = np.linalg.svd(b.T @ a / len(src))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = float(np.trace(np.diag(S) @ D) / (a**2).sum(1).mean())
-    return R, s, md - s * R @ ms
-
-
 def _rotvec(R: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
@@ -226,8 +218,8 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
         model: HeadModel (template or FLAME); ``meta["lmk_valid"]`` (68,) bool masks landmarks.
         device: torch device or spec ("cpu", "cuda", "auto").
         num_shape: shape components fitted (None: all of the model's).
-        silhouette: add the soft silhouette term against ``bust_masks`` (default: the scene's
-            bust masks) and ``person_masks`` (default: bust + hair masks of the scene).
+        silhouette: add the soft silhouette term against ``bust_masks`` and ``person_masks``
+            ((H, W) masks in [0, 1], one per scene view: the masks rule's output; required then).
         noise_px: assumed landmark noise (sets the default ``shape_reg``).
         shape_reg: lambda of L_shape (None: noise_px^2 / (2 N)).
         huber_px: delta of the pseudo-Huber loss, pixels.
@@ -267,7 +259,8 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
     rest = model.landmarks(model.v_template)
     J0 = model.J_regressor[0] @ model.v_template
     if ok.sum() >= 6:
-        R0, s0, t0 = umeyama(rest[ok], Xtri[ok])
+        sim = umeyama(rest[ok], Xtri[ok])
+        R0, s0, t0 = sim.R, sim.s, sim.t
         init = "triangulation"
     else:
         c = scene.scale_mat[:3, 3]
@@ -281,20 +274,15 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
     betas = torch.zeros(S, dtype=dt, device=dev, requires_grad=True)
     t_init_t = torch.tensor(t_init, dtype=dt, device=dev)
 
-    Kt = torch.tensor(np.stack([c.K for c in cams]), dtype=dt, device=dev)
-    Rt = torch.tensor(np.stack([c.R for c in cams]), dtype=dt, device=dev)
-    tt = torch.tensor(np.stack([c.t for c in cams]), dtype=dt, device=dev)
+    cam_batch = CameraBatch.from_cameras(cams, device=dev, dtype=dt)
     uv_t = torch.tensor(uv_obs, dtype=dt, device=dev)
     w_t = torch.tensor(w_obs, dtype=dt, device=dev)
     n_obs = float(w_obs.sum())
     lam = noise_px**2 / (2.0 * n_obs) if shape_reg is None else float(shape_reg)
     nj = layer.num_joints
 
-    def project(X: torch.Tensor, cams_t=None) -> torch.Tensor:  # (N, 3) -> (K, N, 2)
-        K_, R_, t_ = cams_t if cams_t is not None else (Kt, Rt, tt)
-        xc = torch.einsum("kab,nb->kna", R_, X) + t_[:, None]
-        p = torch.einsum("kab,knb->kna", K_, xc)
-        return p[..., :2] / p[..., 2:3].clamp_min(1e-6)
+    def project(X: torch.Tensor) -> torch.Tensor:  # (N, 3) world -> (K, N, 2) pixels in the used views
+        return cam_batch.project(X)[0]
 
     def verts(idx: torch.Tensor | None = None) -> torch.Tensor:
         pose = torch.cat([rot, torch.zeros(3 * (nj - 1), dtype=dt, device=dev)])[None]
@@ -302,24 +290,19 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
 
     sil = None
     if silhouette:
-        bm = bust_masks
-        if bm is None:
-            if scene.bust_mask_paths is None:
-                raise ValueError(f"head/fit.py: silhouette=True but scene {scene.root} has no bust masks")
-            from hairlib.io.images import read_mask
-
-            bm = [read_mask(p) for p in scene.bust_mask_paths]
-            hm = [read_mask(p) for p in scene.hair_mask_paths] if scene.hair_mask_paths is not None else None
-            pm = person_masks or ([np.clip(b + h, 0, 1) for b, h in zip(bm, hm)] if hm else bm)
-        else:
-            pm = person_masks or bm
+        if bust_masks is None or person_masks is None:
+            raise ValueError("head/fit.py: silhouette=True needs bust_masks and person_masks (one per scene view, "
+                             "from the masks rule's results/{subject}/masks/{bust,person}/; fit_head_dir reads them)")
+        if len(bust_masks) != scene.num_views or len(person_masks) != scene.num_views:
+            raise ValueError(f"head/fit.py: {len(bust_masks)} bust and {len(person_masks)} person masks for "
+                             f"{scene.num_views} views of scene {scene.root}")
+        bm, pm = bust_masks, person_masks
         # the views of the landmark term (tried: all views with masks made L-BFGS stall, see report)
         dts, pix = _silhouette_targets([pm[i] for i in used], [bm[i] for i in used], 300, seed, dev, dt)
-        Ks, Rs, ts = Kt, Rt, tt
         rng = np.random.default_rng(seed)
         sample = torch.as_tensor(rng.choice(len(model.v_template), min(num_sample_vertices, len(model.v_template)),
                                             replace=False), device=dev)
-        sil = (dts, pix, sample, (Ks, Rs, ts))
+        sil = (dts, pix, sample)
 
     def objective(with_shape: bool) -> torch.Tensor:
         X = layer.landmarks_subset(verts(layer.lmk_vertex_idx))[0]
@@ -328,8 +311,8 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
         if with_shape:
             loss = loss + lam * (betas**2).sum()
         if sil is not None and with_shape:  # stage 2 only: stage 1 aligns on landmarks
-            dts, pix, sample, cams_all = sil
-            uvs = project(verts(sample)[0], cams_all)
+            dts, pix, sample = sil
+            uvs = project(verts(sample)[0])
             terms = []
             for k in range(len(dts)):
                 val, inside = _sample_dt(dts[k], uvs[k])
@@ -393,7 +376,7 @@ def write_head_fit(out_dir: str | Path, fit: HeadFit) -> Path:
     ``out_dir`` (meshes in scene units; transform.json holds the factor to metres)."""
     from hairlib.io.images import read_image, write_image
     from hairlib.io.meshes import write_mesh
-    from hairlib.preprocess.landmarks import landmarks_preview
+    from hairlib.io.landmarks import landmarks_preview
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -418,65 +401,31 @@ def write_head_fit(out_dir: str | Path, fit: HeadFit) -> Path:
 
 
 def fit_head_dir(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, *,
-                 model: HeadModel | str | Path | None = None, device: str = "auto", **kwargs) -> HeadFit:
-    """Load the scene, landmarks and model (path, HeadModel or None = template), fit, write outputs."""
-    from hairlib.head.model import load_head_model
+                 masks_dir: str | Path | None, model: HeadModel | str | Path | None = None, device: str = "auto",
+                 silhouette: bool = False, **kwargs) -> HeadFit:
+    """Load the scene, landmarks and model (path, HeadModel or None = template), fit, write outputs.
+
+    Args:
+        masks_dir: the masks rule's output (``results/{subject}/masks``), the only mask input:
+            with ``silhouette`` its ``bust/NNN.png`` and ``person/NNN.png`` of every view are read
+            (a missing one is a ValueError naming the view and file); unused otherwise.
+        silhouette: add the silhouette term (:func:`fit_head`).
+    """
+    from hairlib.head.loading import load_head_model
     from hairlib.head.template import template_head
+    from hairlib.io.landmarks import load_landmarks
+    from hairlib.io.masks import read_view_masks
     from hairlib.io.scene import load_scene
-    from hairlib.preprocess.landmarks import load_landmarks
 
     scene = load_scene(scene_dir)
     lmk = load_landmarks(landmarks_dir)
     head = template_head() if model is None else model if isinstance(model, HeadModel) else load_head_model(model)
-    fit = fit_head(scene, lmk, head, device=device, **kwargs)
+    if silhouette:
+        if masks_dir is None:
+            raise ValueError("head/fit.py fit_head_dir: silhouette=True needs masks_dir (results/{subject}/masks)")
+        shapes = [(c.height, c.width) for c in scene.cameras]
+        kwargs["bust_masks"] = read_view_masks(masks_dir, "bust", scene.names, shapes)
+        kwargs["person_masks"] = read_view_masks(masks_dir, "person", scene.names, shapes)
+    fit = fit_head(scene, lmk, head, device=device, silhouette=silhouette, **kwargs)
     write_head_fit(out_dir, fit)
     return fit
-
-
-# ---------------------------------------------------------------- metric scale for downstream stages
-def read_transform(head_dir: str | Path) -> dict:
-    """The checked contents of ``head_dir/transform.json`` (written by :func:`write_head_fit`).
-
-    Raises:
-        ValueError naming the file: missing, not JSON, or ``scene_to_metres`` / ``scene_units``
-        missing or invalid.
-    """
-    p = Path(head_dir) / TRANSFORM_FILE
-    if not p.is_file():
-        raise ValueError(f"{p}: not found (the head rule writes it; rerun the head fit of this subject)")
-    try:
-        info = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{p}: not valid JSON ({e})") from e
-    f = info.get("scene_to_metres") if isinstance(info, dict) else None
-    if isinstance(f, bool) or not isinstance(f, (int, float)) or not np.isfinite(f) or f <= 0:
-        raise ValueError(f"{p}: key 'scene_to_metres' must be a finite number > 0, got {f!r}")
-    if info.get("scene_units") not in SCENE_UNITS:
-        raise ValueError(f"{p}: key 'scene_units' must be one of {list(SCENE_UNITS)}, got {info.get('scene_units')!r}")
-    return info
-
-
-def scene_to_metres(head_dir: str | Path) -> float:
-    """The factor from the scene's units to metres, X_metres = f X_scene (``transform.json``).
-
-    1 for metric scenes (synthetic, H3DS, multiview), 1 / s of the head fit for video scenes
-    in SfM units. Every stage that reports metric quantities of a subject calls this.
-    """
-    return float(read_transform(head_dir)["scene_to_metres"])
-
-
-def points_to_metres(points: np.ndarray, head_dir: str | Path) -> np.ndarray:
-    """(..., 3) points (or any lengths) in scene units -> metres, same frame, scaled by
-    :func:`scene_to_metres` (float64 copy)."""
-    return np.asarray(points, dtype=np.float64) * scene_to_metres(head_dir)
-
-
-def strands_to_metres(strands, head_dir: str | Path):
-    """A :class:`hairlib.io.strandset.StrandSet` in scene units -> a new one in metres (points and
-    thickness scaled by :func:`scene_to_metres`; counts, transparency, colours kept)."""
-    from hairlib.io.strandset import StrandSet
-
-    f = scene_to_metres(head_dir)
-    return StrandSet(strands.points * np.float32(f), strands.counts,
-                     None if strands.thickness is None else strands.thickness * np.float32(f),
-                     strands.transparency, strands.colors, info=getattr(strands, "info", ""))

@@ -13,14 +13,16 @@ from .common import atomic_output_dir, publish_file
 
 log = logging.getLogger("hairlib")
 
-def orientation(scene_dir: str | Path, out_dir: str | Path) -> Path:
+def orientation(scene_dir: str | Path, out_dir: str | Path, *, masks_dir: str | Path, threads: int | None = None) -> Path:
     """Rule ``orientation``: Gabor orientation maps of every view (``hairlib.preprocess.orientation``),
+    masked by the hair masks of the ``masks`` rule (``masks_dir/hair/NNN.png``, every view required),
     written to a temporary sibling and renamed when complete."""
-    from ..preprocess.orientation import compute_orientation_dir
+    from ..preprocess.orientation import compute_orientation_dir, set_workers
 
+    set_workers(threads)  # the rule's threads (FFT and reduction workers)
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
-        compute_orientation_dir(scene_dir, tmp)
+        compute_orientation_dir(scene_dir, tmp, masks_dir=masks_dir)
     return out_dir
 
 
@@ -36,14 +38,15 @@ def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options:
 
 
 def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, model_cfg: dict[str, Any], *,
-             device: str = "auto") -> Path:
-    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view.
+             masks_dir: str | Path, device: Any = "auto", threads: int | None = None) -> Path:
+    """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view (with
+    ``head.silhouette``, also to the bust / person masks of the ``masks`` rule in ``masks_dir``).
 
     ``out_dir/transform.json`` gets the scene's metric factor (``scene_to_metres``: 1 / fit
     scale for SfM-unit video scenes, 1 for metric scenes; ``hairlib.head.scene_to_metres``)."""
-    from ..device import resolve_device
+    from ..device import configure_torch
     from ..head.fit import fit_head_dir
-    from ..head.model import load_head_model
+    from ..head.loading import load_head_model
 
     spec = model_cfg.get("model", "template")
     if spec == "template":
@@ -54,24 +57,24 @@ def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Pa
         model = load_head_model(spec, landmarks=model_cfg.get("landmark_embedding"), scalp=model_cfg.get("scalp"))
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
-        fit = fit_head_dir(scene_dir, landmarks_dir, tmp, model=model,
-                           device=str(resolve_device(device)), silhouette=bool(model_cfg.get("silhouette", False)))
+        fit = fit_head_dir(scene_dir, landmarks_dir, tmp, masks_dir=masks_dir, model=model,
+                           device=str(configure_torch(device, threads)), silhouette=bool(model_cfg.get("silhouette", False)))
     log.info("head fit written to %s: scale %.5g, scene units %s, scene_to_metres %.6g (transform.json)", out_dir,
              fit.scale, fit.scene_units, fit.scene_to_metres)
     return out_dir
 
 
 def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dict[str, Any], *,
-          segnet: str | Path | None = None, device: str = "auto") -> Path:
+          segnet: str | Path | None = None, device: Any = "auto", threads: int | None = None) -> Path:
     """Rule ``masks``: hair / bust / person masks of every view (``hairlib.preprocess.masks``)."""
-    from ..device import resolve_device
+    from ..device import configure_torch
     from ..preprocess.masks import compute_masks_dir
 
     opts = dict(options)
     if backend in ("learned", "portrait"):
         if segnet is None:
             raise ValueError(f"masks: backend {backend!r} needs the trained network (rule segnet)")
-        opts.update(model_path=str(segnet), device=str(resolve_device(device)))
+        opts.update(model_path=str(segnet), device=str(configure_torch(device, threads)))
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
         info = compute_masks_dir(scene_dir, tmp, backend, **opts)
@@ -79,20 +82,24 @@ def masks(scene_dir: str | Path, out_dir: str | Path, backend: str, options: dic
     return out_dir
 
 
-def segnet(out_pt: str | Path, *, profile: str, device: str = "auto", seed: int = 0) -> Path:
+def segnet(out_pt: str | Path, config: Any, *, device: Any = "auto", threads: int = 1) -> Path:
     """Rule ``segnet``: train the segmentation network of the 'learned' mask backend on synthetic
-    renders (data cache, checkpoints and reports in ``results/models/runs/segnet-<key>/``, the key
-    hashing profile, seed and code). Reports in ``<run>/reports/``: ``segnet_eval.{csv,md}``
-    (held-out synthetic IoU per class), ``astronaut_overlay.png`` and ``astronaut.md`` (the
-    network on the real photo ``skimage.data.astronaut()``), ``segnet_train.json``."""
-    import hashlib
+    renders (data cache, checkpoints, config.json and reports in ``results/models/runs/segnet-<key>/``,
+    the key hashing the resolved config, the code and the inputs through :func:`training_run_dir`;
+    the data are rendered from the config, so there are no input files). Reports in ``<run>/reports/``:
+    ``segnet_eval.{csv,md}`` (held-out synthetic IoU per class), ``astronaut_overlay.png`` and
+    ``astronaut.md`` (the network on the real photo ``skimage.data.astronaut()``), ``segnet_train.json``.
 
+    Args:
+        config: a :class:`hairlib.preprocess.config.SegNetConfig` or its dict.
+    """
+    from ..preprocess.config import SegNetConfig
     from ..preprocess.segnet import train_segnet
-    from ..provenance import package_hash
+    from .common import resolve_config, training_run_dir
 
+    cfg = resolve_config(config, SegNetConfig, "segnet")
     out_pt = Path(out_pt)
-    key = hashlib.sha256(f"{profile}|{seed}|{package_hash('hairlib.preprocess.segnet')}".encode()).hexdigest()[:12]
-    run = out_pt.parent / "runs" / f"segnet-{key}"
-    path = train_segnet(run, profile=profile, device=device, seed=int(seed))
+    run = training_run_dir(out_pt, "segnet", cfg, [], code=("hairlib.preprocess.segnet",))
+    path = train_segnet(run, config=cfg, device=device, threads=int(threads))
     publish_file(path, out_pt)
     return out_pt

@@ -19,7 +19,7 @@ the head), or in the lowest ``blur_quantile`` of the video.
 Spread (:func:`select_frames`): ``"time"`` picks the sharp frames closest to K
 instants evenly spaced in time; ``"angle"`` registers a subsample with COLMAP first and picks the
 frames closest to K equally spaced azimuths about the orbit's up axis (what the paper means;
-azimuths from :func:`hairlib.preprocess.normalise.camera_azimuths`, interpolated in time for the
+azimuths from :func:`hairlib.geometry.rigs.camera_azimuths`, interpolated in time for the
 frames that were not in the subsample or did not register).
 
 Outputs of :func:`select_frames`: ``out_dir/NNN.png`` (the selected frames in time order, 000..)
@@ -346,7 +346,7 @@ def _angle_targets(az: np.ndarray, k: int) -> tuple[np.ndarray, float | None]:
 def _probe_azimuths(source: Path, cand: np.ndarray, probe_frames: int, rotate, work: Path) -> np.ndarray:
     """Azimuth (deg, unwrapped in time) of every candidate frame from a COLMAP pass on a subsample."""
     from hairlib.preprocess.colmap import run_sfm
-    from hairlib.preprocess.normalise import camera_azimuths
+    from hairlib.geometry.rigs import camera_azimuths
 
     m = min(len(cand), int(probe_frames))
     probe = cand[np.unique(np.round(np.linspace(0, len(cand) - 1, m)).astype(int))]

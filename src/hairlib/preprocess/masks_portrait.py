@@ -164,7 +164,8 @@ class PortraitBackend:
 
     def __init__(self, scene_dir: str | Path, model_path: str | Path, *, venv: str | Path | None = None,
                  device: str = "cpu", config: PortraitConfig | dict | None = None) -> None:
-        from hairlib.preprocess.masks import LearnedBackend, list_view_images
+        from hairlib.preprocess.mask_common import list_view_images
+        from hairlib.preprocess.mask_learned import LearnedBackend
 
         cfg = config if isinstance(config, PortraitConfig) else _config_from_dict(config or {})
         cfg.validate()

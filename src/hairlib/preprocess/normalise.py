@@ -27,9 +27,9 @@ the registered frames become the scene's ``masks/``, and the ground truth (``gt/
 ``gt/bust.obj``) is mapped into the SfM frame, so the ``synthetic`` landmark backend projects it
 through the SfM cameras; ``scene.json["ground_truth"]`` records the alignment and its errors.
 
-Entry points of the workflow (subject kind ``video``): :func:`select_frames_dir` (rule
-``frames``) and :func:`build_video_scene` (rule ``colmap``; it accepts a video or the frames
-folder that ``select_frames_dir`` wrote).
+Entry point of the workflow (subject kind ``video``): :func:`build_video_scene` (rule ``colmap``;
+it accepts a video or the frames folder that :func:`hairlib.preprocess.frames.select_frames`
+wrote in rule ``frames``).
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hairlib.geometry.rigs import orbit_target
 from hairlib.io.cameras import normalisation_from_sphere
 from hairlib.io.images import read_image, read_mask
 from hairlib.io.scene_types import Camera, Scene
@@ -147,50 +148,6 @@ def normalise_scene(
     return normalisation_from_sphere(c, radius)
 
 
-def orbit_target(cameras: Sequence[Camera]) -> np.ndarray:
-    """(3,) least-squares point closest to all optical axes: what the cameras look at."""
-    A = np.zeros((3, 3))
-    b = np.zeros(3)
-    for cam in cameras:
-        d = np.asarray(cam.R)[2]
-        P = np.eye(3) - np.outer(d, d)
-        A += P
-        b += P @ cam.center
-    return np.linalg.lstsq(A, b, rcond=None)[0]
-
-
-def camera_azimuths(cameras: Sequence[Camera]) -> np.ndarray:
-    """(N,) azimuth in degrees of each camera centre about the orbit's up axis, in [-180, 180).
-
-    Up axis: the normal of the plane through the camera centres when they lie near a plane
-    (an orbit), sign-aligned with the cameras' mean up (-y of the OpenCV camera); else that mean
-    up. Orbit centre: the least-squares point closest to all optical axes (what they look at).
-    Azimuth 0 is the direction of the first camera.
-    """
-    C = np.stack([c.center for c in cameras])
-    up_cam = -np.mean([np.asarray(c.R)[1] for c in cameras], axis=0)
-    up_cam /= np.linalg.norm(up_cam) + 1e-300
-    up = up_cam
-    if len(C) >= 3:
-        s, vt = np.linalg.svd(C - C.mean(0))[1:]
-        if s[2] < 0.3 * s[1]:
-            up = vt[2] * np.sign(vt[2] @ up_cam or 1.0)
-    target = orbit_target(cameras)
-    e1 = C[0] - target
-    e1 -= (e1 @ up) * up
-    e1 /= np.linalg.norm(e1) + 1e-300
-    e2 = np.cross(up, e1)
-    rel = C - target
-    return np.degrees(np.arctan2(rel @ e2, rel @ e1))
-
-
-def select_frames_dir(video: str | Path, out_dir: str | Path, num_frames: int = 60, **kwargs):
-    """Rule ``frames``: :func:`hairlib.preprocess.frames.select_frames` into ``out_dir``."""
-    from hairlib.preprocess.frames import select_frames
-
-    return select_frames(video, out_dir, num_frames, **kwargs)
-
-
 def build_video_scene(
     video: str | Path,
     out_scene_dir: str | Path,
@@ -206,7 +163,7 @@ def build_video_scene(
     num_threads: int = 2,
     overwrite: bool = False,
 ) -> Scene:
-    """Video (or a frames folder from :func:`select_frames_dir`) -> frames -> SfM -> scene folder.
+    """Video (or a frames folder from :func:`hairlib.preprocess.frames.select_frames`) -> frames -> SfM -> scene folder.
 
     Args:
         video: a video file / frame folder, or a folder holding frames.csv and NNN.png (then
@@ -312,7 +269,8 @@ def _load_truth(truth_dir: str | Path, source_frames: list[int | None]) -> dict:
 
 
 def align_to_truth(cameras: Sequence[Camera], true_cameras: Sequence[Camera]) -> dict:
-    """Sim(3) X_true = s R X_sfm + t from the camera centres (Umeyama), and the residual errors.
+    """Sim(3) X_true = s R X_sfm + t from the camera centres (Umeyama,
+    :func:`hairlib.geometry.similarity.align_cameras`), and the residual errors.
 
     Args:
         cameras: N SfM cameras; true_cameras: the N true cameras of the same frames (metres).
@@ -320,20 +278,15 @@ def align_to_truth(cameras: Sequence[Camera], true_cameras: Sequence[Camera]) ->
         JSON-ready dict: sfm_to_metres (= s), R (3x3), t (3,) metres, median / max camera-centre
         error (metres, after alignment), median rotation error (degrees), num_cameras.
     """
-    from hairlib.head.fit import umeyama
+    from hairlib.geometry.similarity import align_cameras
 
     if len(cameras) != len(true_cameras) or len(cameras) < 3:
         raise ValueError(f"preprocess/normalise.py align_to_truth: need >= 3 camera pairs, got {len(cameras)} "
                          f"and {len(true_cameras)}")
-    C = np.stack([c.center for c in cameras])
-    Ct = np.stack([c.center for c in true_cameras])
-    R, s, t = umeyama(C, Ct)
-    err = np.linalg.norm(C @ (s * R).T + t - Ct, axis=1)
-    rot = [np.degrees(np.arccos(np.clip((np.trace(np.asarray(a.R) @ R.T @ np.asarray(b.R).T) - 1) / 2, -1, 1)))
-           for a, b in zip(cameras, true_cameras)]
-    return {"sfm_to_metres": float(s), "R": R.tolist(), "t": t.tolist(),
-            "centre_error_median_m": float(np.median(err)), "centre_error_max_m": float(err.max()),
-            "rotation_error_median_deg": float(np.median(rot)), "num_cameras": len(cameras),
+    sim, err = align_cameras(cameras, true_cameras)
+    return {"sfm_to_metres": float(sim.s), "R": sim.R.tolist(), "t": sim.t.tolist(),
+            "centre_error_median_m": err["centre_error_median"], "centre_error_max_m": err["centre_error_max"],
+            "rotation_error_median_deg": err["rotation_error_median_deg"], "num_cameras": len(cameras),
             "transform": "X_true = sfm_to_metres * R @ X_sfm + t (true world frame, metres)"}
 
 
@@ -344,10 +297,13 @@ def _write_sfm_ground_truth(gt_out: Path, truth: dict, sim3: dict) -> None:
 
     from hairlib.io.meshes import read_mesh, write_mesh
 
-    s, R, t = float(sim3["sfm_to_metres"]), np.asarray(sim3["R"]), np.asarray(sim3["t"])
+    from hairlib.geometry.similarity import Sim3
+
+    sfm_to_true = Sim3(float(sim3["sfm_to_metres"]), np.asarray(sim3["R"], np.float64), np.asarray(sim3["t"], np.float64))
+    true_to_sfm = sfm_to_true.inverse()
 
     def to_sfm(X: np.ndarray) -> np.ndarray:
-        return (np.asarray(X, np.float64) - t) @ R / s
+        return true_to_sfm.apply(np.asarray(X, np.float64))
 
     gt_in = Path(truth["gt"])
     gt_out.mkdir(parents=True, exist_ok=True)

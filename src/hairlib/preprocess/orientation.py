@@ -48,9 +48,9 @@ from typing import Literal
 import cv2
 import numpy as np
 import scipy.fft as sfft
-import torch
+from threadpoolctl import threadpool_limits
 
-from hairlib.io.images import read_image, read_mask, write_image
+from hairlib.io.images import read_image, write_image
 
 log = logging.getLogger("hairlib.preprocess.orientation")
 
@@ -62,6 +62,13 @@ _STACK_BUDGET = 256 * 2 ** 20  # bytes: one tile's float32 response stack, (K or
 _TILE = 1024  # largest output tile side when the whole image does not fit the budget
 _RANK_TOL = 2.0 ** -25  # discarded relative energy of the bank's angular expansion (half float32 unit roundoff)
 _WORKERS = max(1, min(8, os.cpu_count() or 1))  # FFT and reduction threads
+
+
+def set_workers(threads: int | None) -> None:
+    """FFT and reduction threads of this process (rule ``orientation`` passes its ``threads``);
+    None restores the default (the CPU count, at most 8)."""
+    global _WORKERS
+    _WORKERS = max(1, int(threads)) if threads is not None else max(1, min(8, os.cpu_count() or 1))
 _VIEW = re.compile(r"^(\d{3})\.png$")
 
 
@@ -430,7 +437,7 @@ def _reduce(stack: np.ndarray, U: np.ndarray | None, A: int,
         idx (N,) int32 first bin of max |R_b|; Var (N,) float32 rad^2,
         sum_b |R_b| D[a, b] / sum_b |R_b| (NaN where the sum is 0); total (N,) float32 sum_b |R_b|.
 
-    Pixel blocks of ``block_px`` (cache-sized): R = B^T U^T as a (block, A) matrix (torch.mm),
+    Pixel blocks of ``block_px`` (cache-sized): R = B^T U^T as a (block, A) matrix (numpy matmul),
     |R| in place, argmax along the contiguous bin axis, and Var as one dot product per pixel of
     |R| with the gathered table row D[a]; blocks run in ``_WORKERS`` threads (all these
     calls release the GIL).
@@ -440,15 +447,14 @@ def _reduce(stack: np.ndarray, U: np.ndarray | None, A: int,
     var = np.empty(N, np.float32)
     total = np.empty(N, np.float32)
     table = _dist2_table(A)
-    st = torch.from_numpy(stack)
-    ut = None if U is None else torch.from_numpy(np.ascontiguousarray(U.T))
+    ut = None if U is None else np.ascontiguousarray(U.T)
 
     def run(p: int) -> None:
         q = min(p + block_px, N)
         if ut is None:
             r = np.ascontiguousarray(stack[:, p:q].T)
         else:
-            r = torch.mm(st[:, p:q].t(), ut).numpy()
+            r = stack[:, p:q].T @ ut
         np.abs(r, out=r)
         i = np.argmax(r, axis=1)
         t = np.einsum("ij->i", r)  # 4x faster than r.sum(axis=1) on (block, A) rows
@@ -457,10 +463,10 @@ def _reduce(stack: np.ndarray, U: np.ndarray | None, A: int,
             var[p:q] = v / t
         idx[p:q], total[p:q] = i, t
 
-    # Always in pool threads, even one: measured on the shared 2-core machine (load ~4), 256
-    # torch.mm calls from the main thread took 0.6-2.4 s (its OpenMP team spins waiting for
-    # descheduled threads) and 0.15 s from pool threads, where each product runs on its caller.
-    with ThreadPoolExecutor(max(1, _WORKERS)) as pool:
+    # Always in pool threads, each product single-threaded on its caller (one BLAS thread): on the
+    # shared 2-core machine a threaded BLAS (torch.mm earlier, numpy's OpenBLAS now) called from
+    # several threads at once took 5x longer, its thread team spinning while descheduled.
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max(1, _WORKERS)) as pool:
         list(pool.map(run, range(0, N, block_px)))
     return idx, var, total
 
@@ -603,14 +609,21 @@ def orientation_preview(omap: OrientationMap, mask: np.ndarray | None = None,
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
-def compute_orientation_dir(scene_dir: str | Path, out_dir: str | Path, config: OrientationConfig | None = None) -> None:
-    """Orientation maps of every view: <scene>/images/NNN.png (+ masks/hair/NNN.png if present)
+def compute_orientation_dir(scene_dir: str | Path, out_dir: str | Path, config: OrientationConfig | None = None, *,
+                            masks_dir: str | Path | None) -> None:
+    """Orientation maps of every view: <scene>/images/NNN.png, masked by <masks_dir>/hair/NNN.png
     -> <out>/NNN.npz (angle, variance, confidence; ``save_orientation``) and <out>/NNN.png preview.
 
+    Args:
+        masks_dir: the masks rule's output (``results/{subject}/masks``): the only mask input; every
+            view needs its hair mask. ``None`` computes unmasked maps (explicitly; the workflow never
+            passes None).
     Raises:
-        ValueError naming the file: missing images folder, no views, a corrupt image or mask,
-        a mask whose size differs from its image.
+        ValueError naming the file: missing images folder, no views, a corrupt image; a view whose
+        hair mask is missing, corrupt or of another size than its image (naming the view and file).
     """
+    from hairlib.io.masks import read_view_mask
+
     cfg = config or OrientationConfig()
     cfg.validate()
     scene_dir, out_dir = Path(scene_dir), Path(out_dir)
@@ -620,14 +633,13 @@ def compute_orientation_dir(scene_dir: str | Path, out_dir: str | Path, config: 
     views = sorted(p for p in img_dir.iterdir() if _VIEW.match(p.name))
     if not views:
         raise ValueError(f"{img_dir}: no views (expected 000.png, 001.png, ...)")
+    if masks_dir is not None and not Path(masks_dir).is_dir():
+        raise ValueError(f"{masks_dir}: masks folder not found (the masks rule's output)")
     out_dir.mkdir(parents=True, exist_ok=True)
     for k, path in enumerate(views):
         t0 = time.perf_counter()
         image = read_image(path)
-        mask_path = scene_dir / "masks" / "hair" / path.name
-        mask = read_mask(mask_path) if mask_path.exists() else None
-        if mask is not None and mask.shape != image.shape[:2]:
-            raise ValueError(f"{mask_path}: mask size {mask.shape[::-1]} differs from image {image.shape[1::-1]}")
+        mask = None if masks_dir is None else read_view_mask(masks_dir, "hair", path.stem, image.shape[:2])
         omap = orientation_map(image, cfg, mask)
         save_orientation(out_dir / f"{path.stem}.npz", omap, cfg)
         write_image(out_dir / f"{path.stem}.png", orientation_preview(omap, mask))

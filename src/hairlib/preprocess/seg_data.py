@@ -95,7 +95,8 @@ def random_hair_color(rng: np.random.Generator) -> str | tuple[float, float]:
 
 
 def _random_cameras(rng: np.random.Generator, size: int, center: np.ndarray, radius: float, n: int) -> list:
-    from hairlib.synth.cameras import LAYOUTS, camera_rig, distance_for_sphere
+    from hairlib.geometry.rigs import distance_for_sphere
+    from hairlib.synth.cameras import LAYOUTS, camera_rig
 
     fov = float(rng.uniform(20.0, 45.0))
     dist = distance_for_sphere(radius, size, size, fov, fill=0.9) * float(rng.uniform(1.0, 2.4))

@@ -34,7 +34,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from hairlib.preprocess.masks import overlay, postprocess_masks
+from hairlib.preprocess.config import SEGNET_PROFILES, SegNetConfig
+from hairlib.preprocess.mask_common import overlay, postprocess_masks
 from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, composite_background,
                                          generate_seg_dataset, labels_from_coverage, load_seg_arrays,
                                          random_background, synthesize_view)
@@ -42,19 +43,7 @@ from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, 
 log = logging.getLogger("hairlib.masks")
 
 MEAN, STD = 0.5, 0.25
-SEGNET_PROFILES: dict[str, dict] = {
-    "test": {"data": dict(num_subjects=2, views_per_subject=4, size=64, num_strands=300, num_points=16, spp=4, mask_spp=2),
-             "held_out_subjects": 1, "input_size": 64, "channels": (8, 16, 24, 32), "steps": 80, "batch": 6,
-             "lr": 4e-3, "ckpt_every": 30},
-    "preview": {"data": dict(num_subjects=30, views_per_subject=6, size=128, num_strands=2000, num_points=32, spp=8,
-                             mask_spp=4),
-                "held_out_subjects": 4, "input_size": 96, "channels": (16, 32, 48, 64), "steps": 2000, "batch": 8,
-                "lr": 3e-3, "ckpt_every": 100},
-    "paper": {"data": dict(num_subjects=240, views_per_subject=8, size=192, num_strands=3000, num_points=48, spp=16,
-                           mask_spp=8),
-              "held_out_subjects": 16, "input_size": 192, "channels": (16, 32, 64, 64), "steps": 20000, "batch": 16,
-              "lr": 3e-3, "ckpt_every": 1000},
-}
+# Profiles: hairlib.preprocess.config.SEGNET_PROFILES (SegNetConfig).
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -332,55 +321,63 @@ def _astronaut_md(r: dict, png: str) -> str:
         "**Reading (generated from the numbers):** " + _describe(r), ""])
 
 
-def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str = "auto", seed: int = 0,
-                 steps: int | None = None, threads: int = 1) -> Path:
+def train_segnet(out_dir: str | Path, *, config: SegNetConfig | None = None, profile: str = "preview",
+                 device="auto", seed: int | None = None, steps: int | None = None, threads: int = 1) -> Path:
     """Render (or reuse) the synthetic data, train (resuming from the newest checkpoint), evaluate.
 
     Args:
-        out_dir: run folder (data cache, checkpoints, curve, reports, segnet.pt).
-        profile: a key of SEGNET_PROFILES ("test" | "preview" | "paper").
-        device: config device string (``hairlib.device.resolve_device``).
-        seed: seeds data, sampling and initialisation.
-        steps: override of the profile's step count.
-        threads: torch CPU threads; 1 by default: on the shared 2-core machine a training step
-            at 64 px took 0.06 s CPU with 1 thread and 1.0 s with 2 (OpenMP spin under load).
+        out_dir: run folder (data cache, checkpoints, curve, reports, segnet.pt, config.json).
+        config: the resolved config (rule ``segnet``); None: the ``profile``'s
+            (:data:`hairlib.preprocess.config.SEGNET_PROFILES`).
+        device: config device string or a ``torch.device`` (``hairlib.device.resolve_device``).
+        seed: replaces the config's ``seed`` (data, sampling and initialisation) when given.
+        steps: replaces the config's step count when given.
+        threads: torch CPU threads (the rule's ``threads``): on the shared 2-core machine a training
+            step at 64 px took 0.06 s CPU with 1 thread and 1.0 s with 2 (OpenMP spin under load).
     Returns:
         path of ``<out_dir>/segnet.pt``.
     """
-    from hairlib.device import resolve_device
-    from hairlib.prior.training import CheckpointManager, CurveLogger, LossGuard
+    from dataclasses import replace
 
-    if profile not in SEGNET_PROFILES:
-        raise ValueError(f"preprocess/segnet.py: profile {profile!r} not in {sorted(SEGNET_PROFILES)}")
-    prof = dict(SEGNET_PROFILES[profile])
-    n_steps = int(steps if steps is not None else prof["steps"])
-    dev = resolve_device(device)
-    torch.set_num_threads(int(threads))
+    from hairlib.device import configure_torch
+    from hairlib.prior.training import CheckpointManager, CurveLogger, LossGuard
+    from hairlib.stage_config import override, write_config
+
+    if config is None:
+        if profile not in SEGNET_PROFILES:
+            raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of {sorted(SEGNET_PROFILES)}")
+        config = SEGNET_PROFILES[profile]
+    cfg_obj = override(config, {"seed": seed, "steps": steps}, "segnet")
+    seed = int(cfg_obj.seed)
+    n_steps = int(cfg_obj.steps)
+    dev = configure_torch(device, threads)
     out = Path(out_dir)
+    write_config(cfg_obj, out / "config.json")
     t0, c0 = time.perf_counter(), time.process_time()
-    dcfg = SegDataConfig(**prof["data"], seed=seed)
+    dcfg = replace(cfg_obj.data, seed=seed)
     paths = generate_seg_dataset(out / "data", dcfg)
-    n_hold = int(prof["held_out_subjects"])
+    n_hold = int(cfg_obj.held_out_subjects)
     if not 0 < n_hold < len(paths):
-        raise ValueError(f"preprocess/segnet.py: profile {profile!r} needs 0 < held_out_subjects < num_subjects")
+        raise ValueError(f"preprocess/segnet.py: config needs 0 < held_out_subjects < num_subjects, got {n_hold}")
     rgb, hair, bust = load_seg_arrays(paths[:-n_hold])
     data_s = time.perf_counter() - t0
 
     torch.manual_seed(seed)
-    model = SegNet(prof["channels"]).to(dev)
-    opt = torch.optim.Adam(model.parameters(), lr=prof["lr"])
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=prof["lr"], total_steps=n_steps, pct_start=0.1)
+    model = SegNet(cfg_obj.channels).to(dev)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg_obj.lr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg_obj.lr, total_steps=n_steps, pct_start=0.1)
     rng = np.random.default_rng([seed, 1])
-    ckpt = CheckpointManager(out / "checkpoints", every_steps=int(prof["ckpt_every"]), keep=2)
+    ckpt = CheckpointManager(out / "checkpoints", every_steps=int(cfg_obj.ckpt_every), keep=2)
     guard = LossGuard(checkpoints=ckpt)
-    cfg = {"profile": profile, "steps": n_steps, "seed": seed, "channels": list(prof["channels"])}
+    cfg = {"profile": profile if config is SEGNET_PROFILES.get(profile) else "custom", "steps": n_steps, "seed": seed,
+           "channels": list(cfg_obj.channels)}
     st = ckpt.resume(model=model, optimizer=opt, scheduler=sched, generators={"sample": rng}, map_location=dev)
     start = 0 if st is None else int(st["step"])
     if st is not None:
         guard.load_state_dict(st["extra"].get("guard", {}))
         log.info("segnet: resumed from %s at step %d", st["path"], start)
     curve = CurveLogger(out / "curve.csv", out / "curve.png", resume_step=start if st else None)
-    size, bs = int(prof["input_size"]), int(prof["batch"])
+    size, bs = int(cfg_obj.input_size), int(cfg_obj.batch)
     t1, c1 = time.perf_counter(), time.process_time()
     model.train()
     for step in range(start + 1, n_steps + 1):
@@ -411,7 +408,7 @@ def train_segnet(out_dir: str | Path, *, profile: str = "preview", device: str =
     final = out / "segnet.pt"
     from hairlib.prior.training import atomic_torch_save
 
-    atomic_torch_save({"model": model.state_dict(), "channels": list(prof["channels"]), "input_size": size,
+    atomic_torch_save({"model": model.state_dict(), "channels": list(cfg_obj.channels), "input_size": size,
                        "profile": profile, "seed": seed, "steps": n_steps}, final)
     hr, hh, hb = load_seg_arrays(paths[-n_hold:])
     import os

@@ -1,4 +1,6 @@
-"""Camera rigs around a synthetic subject (OpenCV convention, metres).
+"""Camera rigs around a synthetic subject (OpenCV convention, metres): the layouts of the
+synthetic datasets. The general pieces (look-at poses, intrinsics, the camera distance for a
+sphere, orbit directions) are in :mod:`hairlib.geometry.rigs`.
 
 World frame of the synthetic subjects (FLAME): +y up, +z the direction the face looks,
 +x the subject's left. A view's *azimuth* is measured about +y from +z (azimuth 0 looks at
@@ -17,6 +19,7 @@ from typing import Literal
 
 import numpy as np
 
+from hairlib.geometry.rigs import intrinsics, look_at_rig
 from hairlib.io.scene_types import Camera
 
 Layout = Literal["mixed", "ring", "elevated", "top"]
@@ -26,61 +29,6 @@ MIN_SIZE, MAX_SIZE = 64, 4096
 RING_ELEVATION_DEG = 5.0  # "head height": a little above the head centre, as a person stands
 ELEVATED_ELEVATION_DEG = 40.0
 TOP_ELEVATION_DEG = 78.0  # not 90: keeps +y a valid up vector and the face visible at the edge
-
-
-def look_at(center: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 1.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
-    """World-to-camera pose of a camera at ``center`` looking at ``target``.
-
-    OpenCV convention: camera z points from ``center`` to ``target``, camera y points *down*
-    (opposite to the component of ``up`` orthogonal to z), x = y cross z points right.
-
-    Args:
-        center: (3,) camera centre, world, metres.
-        target: (3,) point looked at, world, metres.
-        up: (3,) world direction that appears upwards in the image.
-    Returns:
-        R: (3, 3) float64 world-to-camera rotation (det +1); t: (3,) float64 so that
-        ``x_cam = R @ X + t`` and ``-R.T @ t == center``.
-    Raises:
-        ValueError: non-finite input, ``center == target`` or ``up`` parallel to the view axis.
-    """
-    c, g, u = (np.asarray(a, dtype=np.float64).reshape(-1) for a in (center, target, up))
-    for name, a in (("center", c), ("target", g), ("up", u)):
-        if a.shape != (3,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"synth/cameras.py look_at: {name} must be a finite (3,) vector, got {a}")
-    z = g - c
-    nz = np.linalg.norm(z)
-    if nz < 1e-12:
-        raise ValueError("synth/cameras.py look_at: center and target coincide")
-    z /= nz
-    x = np.cross(z, u)
-    nx = np.linalg.norm(x)
-    if nx < 1e-9 * max(np.linalg.norm(u), 1e-300):
-        raise ValueError(f"synth/cameras.py look_at: up {u} is parallel to the viewing direction {z}")
-    x /= nx
-    y = np.cross(z, x)
-    R = np.stack([x, y, z], axis=0)
-    t = -R @ c
-    return R, t
-
-
-def intrinsics(width: int, height: int, fov_deg: float) -> np.ndarray:
-    """(3, 3) K with horizontal field of view ``fov_deg``, square pixels, centred principal point."""
-    f = 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
-    return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
-
-
-def distance_for_sphere(radius: float, width: int, height: int, fov_deg: float = 30.0, fill: float = 0.9) -> float:
-    """Camera distance at which a sphere of ``radius`` metres spans ``fill`` of the shorter image side.
-
-    The sphere's silhouette from distance d is a disc of angular radius asin(r / d); we ask
-    tan(asin(r / d)) = fill * tan(half field of view of the shorter axis).
-    """
-    if not (radius > 0 and math.isfinite(radius)) or not (0 < fill <= 1):
-        raise ValueError(f"synth/cameras.py distance_for_sphere: need radius > 0 and 0 < fill <= 1, got {radius}, {fill}")
-    f = 0.5 * width / math.tan(math.radians(fov_deg) / 2.0)
-    half_short = 0.5 * min(width, height) / f  # tan of the half fov along the shorter axis
-    return radius / math.sin(math.atan(fill * half_short))
 
 
 def _directions(num_views: int, layout: str, rng: np.random.Generator) -> list[tuple[float, float]]:
@@ -136,7 +84,7 @@ def camera_rig(
         num_views: number of cameras, >= 1.
         width, height: image size in pixels, each in [64, 4096] (non-square allowed).
         target: (3,) world point every camera looks at (the head centre), metres.
-        distance: camera-centre to target distance, metres (see :func:`distance_for_sphere`).
+        distance: camera-centre to target distance, metres (see :func:`hairlib.geometry.rigs.distance_for_sphere`).
         fov_deg: horizontal field of view in degrees, in (1, 170).
         layout: one of "mixed", "ring", "elevated", "top".
         seed: jitter seed.
@@ -160,10 +108,4 @@ def camera_rig(
 
     rng = np.random.default_rng(seed)
     K = intrinsics(int(width), int(height), float(fov_deg))
-    cams = []
-    for az, el in _directions(int(num_views), layout, rng):
-        a, e = math.radians(az), math.radians(el)
-        d = np.array([math.cos(e) * math.sin(a), math.sin(e), math.cos(e) * math.cos(a)])
-        R, t = look_at(g + distance * d, g, (0.0, 1.0, 0.0))
-        cams.append(Camera(K=K.copy(), R=R, t=t, width=int(width), height=int(height)))
-    return cams
+    return look_at_rig(_directions(int(num_views), layout, rng), g, float(distance), K, int(width), int(height))

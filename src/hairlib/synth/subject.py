@@ -11,7 +11,7 @@ H3DS-layout folder, plus the ground truth every evaluation needs::
 
 The scene's scale_mat maps the unit sphere to the head model's head sphere
 (``meta["head_center"]``, ``meta["head_radius"]``), and the cameras look at its centre from
-:func:`hairlib.synth.cameras.distance_for_sphere` (the sphere fills 90% of the shorter side).
+:func:`hairlib.geometry.rigs.distance_for_sphere` (the sphere fills 90% of the shorter side).
 Everything is deterministic for ``config.seed`` (betas, hairstyle, rig jitter, sampler seeds).
 """
 
@@ -31,7 +31,8 @@ import hairlib
 from hairlib.head.model import HeadModel
 from hairlib.io.scene_types import Camera
 from hairlib.io.strandset import StrandSet
-from hairlib.synth.cameras import LAYOUTS, camera_rig, distance_for_sphere
+from hairlib.geometry.rigs import distance_for_sphere
+from hairlib.synth.cameras import LAYOUTS, camera_rig
 from hairlib.synth.render import HAIR_COLORS, MELANIN_JITTER, RenderedView, default_strand_radius, render_views
 
 log = logging.getLogger("hairlib.synth")
@@ -40,9 +41,12 @@ FRAME_FILL = 0.9  # fraction of the shorter image side spanned by the head spher
 FACE_MARGIN = 0.012  # metres around the landmarks' box that still counts as the face region
 
 
-@dataclass
+@dataclass(frozen=True)
 class SyntheticSubjectConfig:
     """Everything that defines a synthetic subject (JSON-serialisable; stored in scene.json).
+
+    The typed config of rule ``synthetic_subject`` (profiles: ``hairlib.synth.config.PROFILES``;
+    defaults are the ``preview`` sizes; the workflow's config key ``rig`` is the field ``layout``).
 
     Attributes:
         style, length, parting: hairstyle (``hairlib.synth.hairstyle.HairstyleParams``):
@@ -59,15 +63,15 @@ class SyntheticSubjectConfig:
             (``hairlib.synth.render``; 0: one uniform colour, as before this field existed).
     """
 
-    style: str
-    length: str
-    parting: str
+    style: Literal["straight", "wavy", "curly"] = "straight"
+    length: Literal["short", "medium", "long"] = "medium"
+    parting: Literal["none", "center", "left", "right"] = "left"
     num_strands: int = 10000
     num_views: int = 16
     width: int = 256
     height: int = 256
     seed: int = 0
-    layout: str = "mixed"
+    layout: Literal["mixed", "ring", "elevated", "top"] = "mixed"  # synth.cameras.LAYOUTS
     spp: int = 16
     shape_std: float = 1.0
     hair_color: str | tuple = "brown"

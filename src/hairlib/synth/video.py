@@ -20,7 +20,7 @@ the renderer's helpers (sensor mapping, curve file, hair BSDF, lights, sRGB enco
 
 The camera orbits the head centre at head height (elevation ``elevation_deg``) at distance
 ``orbit_radius`` over ``arc_deg`` degrees of azimuth (world frame of the synthetic subjects: +y up,
-azimuth measured about +y from +z, see :mod:`hairlib.synth.cameras`). The angular speed varies
+azimuth measured about +y from +z, see :mod:`hairlib.geometry.rigs`). The angular speed varies
 along the video (``speed_variation``: azimuth(s) = arc (s + a sin(2 pi s) / (2 pi)), s = t / T)
 like a hand-held orbit, so frames evenly spaced in time are *not* evenly spaced in angle.
 Frames listed in ``blurred`` get a horizontal motion-blur kernel of ``blur_px`` pixels
@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
@@ -61,7 +60,7 @@ import numpy as np
 
 from hairlib.io.images import write_image, write_mask
 from hairlib.io.scene_types import Camera
-from hairlib.synth.cameras import intrinsics, look_at
+from hairlib.geometry.rigs import intrinsics, look_at_rig
 from hairlib.synth.render import (
     _channels,
     _hair_bsdf,
@@ -197,13 +196,8 @@ def orbit_azimuths(cfg: OrbitVideoConfig) -> np.ndarray:
 def orbit_cameras(cfg: OrbitVideoConfig, center: np.ndarray) -> list[Camera]:
     """True OpenCV cameras of the orbit around ``center`` (3,) metres, world +y up."""
     K = intrinsics(cfg.width, cfg.height, cfg.fov_deg)
-    el = math.radians(cfg.elevation_deg)
-    cams = []
-    for az in np.radians(orbit_azimuths(cfg)):
-        d = np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
-        R, t = look_at(center + cfg.orbit_radius * d, center)
-        cams.append(Camera(K=K.copy(), R=R, t=t, width=cfg.width, height=cfg.height))
-    return cams
+    return look_at_rig([(float(az), cfg.elevation_deg) for az in orbit_azimuths(cfg)], center, cfg.orbit_radius, K,
+                       cfg.width, cfg.height)
 
 
 def noise_texture(size: tuple[int, int], rng: np.random.Generator, *, base: tuple[float, float, float],

@@ -6,6 +6,8 @@ VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 CORES ?= all
 PROFILE_ARGS ?=
+# GPU job slots (workflow/profiles/default/config.yaml): the CUDA devices torch sees, at least 1
+GPUS ?= $(shell $(VENV)/bin/python -c "import hairlib.device as d; print(max(1, d.gpu_count()))" 2>/dev/null || echo 1)
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
@@ -35,7 +37,7 @@ mediapipe-venv: $(MP_VENV)/.installed
 
 run: $(STAMP)
 	@if $(BIN)/python -c "import os, sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); mb = lambda s: (s.get('masks') or {}).get('backend', 'auto'); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') or mb(s) == 'portrait' or (mb(s) == 'auto' and s.get('kind') != 'synthetic' and not s.get('synthetic_video') and not (s.get('kind') == 'multiview' and os.path.isdir(os.path.join(s.get('path', ''), 'masks', 'hair')))) for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
-	$(BIN)/snakemake --cores $(CORES) --configfile config.yaml $(PROFILE_ARGS)
+	$(BIN)/snakemake --cores $(CORES) --resources gpu=$(GPUS) --configfile config.yaml $(PROFILE_ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc

@@ -43,7 +43,8 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from hairlib.preprocess import masks as M
-    from hairlib.preprocess.segnet import SEGNET_PROFILES, SegNet
+    from hairlib.preprocess.config import SEGNET_PROFILES
+    from hairlib.preprocess.segnet import SegNet
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=512, help="image width = height, pixels")
@@ -63,9 +64,9 @@ def main(argv: list[str] | None = None) -> dict:
         model_path = args.model
         if model_path is None:
             torch.manual_seed(0)
-            net = SegNet(prof["channels"]).eval()
+            net = SegNet(prof.channels).eval()
             model_path = Path(tmp) / "segnet.pt"
-            torch.save({"model": net.state_dict(), "channels": list(prof["channels"]), "input_size": prof["input_size"]},
+            torch.save({"model": net.state_dict(), "channels": list(prof.channels), "input_size": prof.input_size},
                        model_path)
         learned = M.LearnedBackend(model_path)
         res["learned"] = {"input_size": learned.input_size, "weights": "trained" if args.model else "random",

@@ -22,7 +22,10 @@ import numpy as np
 import torch
 
 from hairlib.device import resolve_device
-from hairlib.prior.train_vae import VAE_PROFILES, make_loss, make_optimizer
+from dataclasses import asdict
+
+from hairlib.prior.config import VAE_PROFILES
+from hairlib.prior.train_vae import make_loss, make_optimizer
 from hairlib.prior.training import StealMeter
 from hairlib.prior.vae import StrandVAE
 
@@ -42,10 +45,10 @@ def bench_profile(profile: str, steps: int, device: torch.device, max_seconds: f
     where ``max_seconds`` of timed steps run out first: the ``paper`` model on a CPU)."""
     cfg = VAE_PROFILES[profile]
     torch.manual_seed(0)
-    model = StrandVAE(cfg["model"]).to(device).train()
+    model = StrandVAE(asdict(cfg.model)).to(device).train()
     opt = make_optimizer(model, cfg, device)  # the optimiser and loss (compiled where the profile says)
     loss = make_loss(model, cfg)  # that train_strand_vae uses
-    x = _batch(int(cfg["batch"]), np.random.default_rng(0)).to(device)
+    x = _batch(int(cfg.batch), np.random.default_rng(0)).to(device)
 
     def step() -> float:
         terms = loss(x)
@@ -60,10 +63,10 @@ def bench_profile(profile: str, steps: int, device: torch.device, max_seconds: f
     if device.type == "cuda":
         torch.cuda.synchronize()
     steps, wall, cpu = timed_calls(step, steps, max_seconds, torch.cuda.synchronize if device.type == "cuda" else None)
-    return {"profile": profile, "batch": int(cfg["batch"]), "params": sum(p.numel() for p in model.parameters()),
+    return {"profile": profile, "batch": int(cfg.batch), "params": sum(p.numel() for p in model.parameters()),
             "compile": bool(cfg.get("compile", False)), "first_step_s": warm,
             "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,
-            "profile_steps": int(cfg["steps"]), "est_train_wall_s": wall / steps * int(cfg["steps"])}
+            "profile_steps": int(cfg.steps), "est_train_wall_s": wall / steps * int(cfg.steps)}
 
 
 def main(argv: list[str] | None = None) -> dict:

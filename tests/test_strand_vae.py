@@ -9,10 +9,13 @@ import pandas as pd
 import pytest
 import torch
 
-from hairlib.prior.train_vae import VAE_PROFILES, evaluate_strand_vae, train_strand_vae
+from dataclasses import asdict, replace
+
+from hairlib.prior.config import VAE_PROFILES
+from hairlib.prior.train_vae import evaluate_strand_vae, train_strand_vae
 from hairlib.prior.vae import StrandVAE, curvatures, data_terms, encode_strands, load_strand_vae
 
-TINY = VAE_PROFILES["test"]["model"]
+TINY = asdict(VAE_PROFILES["test"].model)
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -199,7 +202,7 @@ def test_compiled_loss_matches_eager():
     res = {}
     for flag in (False, True):
         vae.zero_grad(set_to_none=True)
-        terms = make_loss(vae, {"compile": flag})(x)
+        terms = make_loss(vae, replace(VAE_PROFILES["test"], compile=flag))(x)
         terms["total"].backward()
         res[flag] = ({k: v.item() for k, v in terms.items()}, [p.grad.clone() for p in vae.parameters()])
     for k, v in res[False][0].items():

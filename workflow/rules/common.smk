@@ -4,8 +4,10 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
-from hairlib.profiles import resolve as resolve_profile
+from hairlib.metrics.config import BASELINES
+from hairlib.profiles import stage_config
 from hairlib.provenance import entry_hash
+from hairlib.stage_config import config_dict
 
 
 validate(config, schema="../schemas/config.schema.yaml", set_default=True)
@@ -52,7 +54,17 @@ for _sid, _s in SUBJECTS.items():
         if _s["kind"] == "video":
             check_video_source(_sid)
 SUBJECT_IDS = list(SUBJECTS)
-EVAL = config["evaluation"]
+
+
+def stage_params(stage, overrides=None, key=None):
+    """The typed config of ``stage`` under the config's profile with ``overrides`` (config keys)
+    applied, as the plain dict a rule passes as its ``config`` param (hashable by Snakemake, so a
+    changed value reruns the rule); the entry function rebuilds the dataclass from it."""
+    return config_dict(stage_config(stage, PROFILE, overrides, key))
+
+
+# the EvaluationConfig's keys; 'fine_methods' (Stage II's, below) is the workflow's own list
+EVAL = stage_params("evaluation", {k: v for k, v in config["evaluation"].items() if k != "fine_methods"})
 
 
 def ids_of_kind(*kinds):
@@ -78,13 +90,14 @@ def has_ground_truth(sid):
 
 
 def synthetic_settings(wildcards):
-    s = SUBJECTS[wildcards.subject]
-    settings = resolve_profile(PROFILE, "synthetic", s.get("synthetic", {}))
-    settings["seed"] = int(settings.get("seed", 0)) + int(config["seed"])
-    return settings
-
-
-BASELINES = ("gt", "gt_offset")
+    """The SyntheticSubjectConfig of a synthetic subject (config key ``rig`` is the field ``layout``;
+    its ``seed`` is added to the global seed)."""
+    sid = wildcards.subject
+    over = dict(SUBJECTS[sid].get("synthetic") or {})
+    if "rig" in over:
+        over["layout"] = over.pop("rig")
+    over["seed"] = int(over.get("seed", 0)) + int(config["seed"])
+    return stage_params("synthetic", over, f"subjects[{sid}].synthetic")
 
 
 def is_synthetic_video(sid):
@@ -113,21 +126,18 @@ def colmap_inputs(wildcards):
 
 
 def video_settings(sid):
-    """frames / colmap options of a video subject (config key subjects[sid].video; sizes from the profile)."""
-    v = dict(SUBJECTS[sid].get("video") or {})
-    out = resolve_profile(PROFILE, "video", {"num_frames": v.pop("num_frames", None)})
-    out.update(v)
-    return out
+    """The VideoConfig of a video subject (config key subjects[sid].video over the profile's), as a dict."""
+    return stage_params("video", SUBJECTS[sid].get("video"), f"subjects[{sid}].video")
 
 
-def frames_options(sid):
-    v = video_settings(sid)
-    return {k: v.get(k) for k in ("spread", "max_height", "min_sharpness", "blur_quantile", "rotate")}
+def frames_config(sid):
+    """What rule frames depends on: the VideoConfig without the COLMAP fields."""
+    return {k: v for k, v in video_settings(sid).items() if k not in ("matcher", "camera_model")}
 
 
 def colmap_options(sid):
     v = video_settings(sid)
-    return {"matcher": v.get("matcher"), "camera_model": v.get("camera_model")}
+    return {"matcher": v["matcher"], "camera_model": v["camera_model"]}
 
 
 def synthetic_video_settings(wildcards):
@@ -185,9 +195,9 @@ def mask_options(sid):
 
 
 def evaluation_settings():
-    out = resolve_profile(PROFILE, "evaluation", {k: EVAL.get(k) for k in ("max_strands",)})
-    out.update(thresholds=[list(map(float, t)) for t in EVAL["thresholds"]], num_points=EVAL["num_points"])
-    return out
+    """The metric part of the EvaluationConfig (StrandMetricConfig's fields): what rule
+    evaluate_strands depends on (a changed baseline offset does not rerun the metrics)."""
+    return {k: EVAL[k] for k in ("num_points", "thresholds", "max_strands", "seed")}
 
 
 def predicted_strands(wildcards):
@@ -196,7 +206,7 @@ def predicted_strands(wildcards):
     return f"results/{wildcards.subject}/fine/{wildcards.method}/strands.hair"
 
 
-EVAL_METHODS = list(EVAL["baselines"]) + list(EVAL.get("fine_methods", []))  # Stage II methods behind the switch
+EVAL_METHODS = list(EVAL["baselines"]) + list(config["evaluation"].get("fine_methods", []))  # Stage II methods behind the switch
 EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if has_ground_truth(sid)]
 TABLE_OUTPUTS = (
     expand("results/tables/strands.{ext}", ext=["csv", "md", "tex"]) if EVAL_SUBJECTS and EVAL_METHODS else []

@@ -7,10 +7,7 @@ rule strand_dataset:
     output:
         dataset="results/prior/strand_dataset.npz",
     params:
-        profile=PROFILE,
-        seed=config["seed"],
-        usc_dir=config["prior"].get("usc_dir"),
-        usc_scale=config["prior"]["usc_scale"],
+        config=stage_params("strand_dataset", {**config["prior"], "seed": config["seed"]}, "prior"),
         code=entry_hash("hairlib.pipeline.prior:strand_dataset"),
     log:
         "logs/strand_dataset/prior.log",
@@ -29,9 +26,8 @@ rule strand_vae:
     output:
         vae="results/prior/strand_vae.pt",
     params:
-        profile=PROFILE,
+        config=stage_params("strand_vae", {"seed": config["seed"]}),
         device=config["device"],
-        seed=config["seed"],
         code=entry_hash("hairlib.pipeline.prior:strand_vae"),
     log:
         "logs/strand_vae/prior.log",
@@ -51,8 +47,8 @@ rule hairstyle_textures:
     output:
         textures="results/prior/textures.npz",
     params:
-        profile=PROFILE,
-        seed=config["seed"],
+        config=stage_params("hairstyle_textures", {"seed": config["seed"]}),
+        device=config["device"],
         code=entry_hash("hairlib.pipeline.prior:hairstyle_textures"),
     log:
         "logs/hairstyle_textures/prior.log",
@@ -61,6 +57,7 @@ rule hairstyle_textures:
     threads: workflow.cores
     resources:
         mem_mb=6000,
+        gpu=1,
     script:
         "../scripts/hairstyle_textures.py"
 
@@ -72,9 +69,8 @@ rule diffusion_prior:
     output:
         diffusion="results/prior/diffusion.pt",
     params:
-        profile=PROFILE,
+        config=stage_params("diffusion_prior", {"seed": config["seed"]}, "diffusion"),
         device=config["device"],
-        seed=config["seed"],
         code=entry_hash("hairlib.pipeline.prior:diffusion_prior"),
     log:
         "logs/diffusion_prior/prior.log",

@@ -67,8 +67,7 @@ rule frames:
         frames=directory("results/{subject}/frames"),
     params:
         video=video_file,
-        num_frames=lambda wc: video_settings(wc.subject)["num_frames"],
-        options=lambda wc: frames_options(wc.subject),
+        config=lambda wc: frames_config(wc.subject),
         code=entry_hash("hairlib.pipeline.scene:video_frames"),
     log:
         "logs/frames/{subject}.log",

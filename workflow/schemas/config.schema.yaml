@@ -1,8 +1,10 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
-  Configuration of the hairlib workflow. Every key has its default here and only here;
-  sizes that depend on the profile (views, resolution, strands, iterations) come from
-  the profile table in hairlib.profiles and can be overridden per subject.
+  Configuration of the hairlib workflow. A stage's keys (subjects[].synthetic,
+  subjects[].video, prior, evaluation) are fields of its typed config (a frozen dataclass, one
+  instance per profile, hairlib.profiles.STAGES): their defaults live there and only there, and
+  this schema describes them without restating them; the workflow-wide keys (profile, device,
+  seed, masks, landmarks, head) keep their defaults here.
 type: object
 additionalProperties: false
 properties:
@@ -108,17 +110,14 @@ properties:
               description: Hairstyle curl class.
               type: string
               enum: [straight, wavy, curly]
-              default: straight
             length:
               description: Hairstyle length class (short about 4-10 cm, medium 12-25 cm, long 28-45 cm).
               type: string
               enum: [short, medium, long]
-              default: medium
             parting:
               description: Where the hair parts.
               type: string
               enum: [none, center, left, right]
-              default: left
             num_strands:
               description: Ground-truth strands (1,000 to 50,000); default from the profile.
               type: integer
@@ -148,18 +147,15 @@ properties:
               description: Camera layout ('mixed' = ring at head height + elevated ring + top views).
               type: string
               enum: [mixed, ring, elevated, top]
-              default: mixed
             hair_color:
               description: Hair colour preset of the renderer.
               type: string
               enum: [black, brown, blonde, red]
-              default: brown
             shape_std:
               description: Standard deviation of the random head-shape coefficients (0 = template head).
               type: number
               minimum: 0
               maximum: 3
-              default: 1.0
             melanin_jitter:
               description: >
                 Per-strand hair colour variation of the renderer, the standard deviation of the log
@@ -167,12 +163,10 @@ properties:
               type: number
               minimum: 0
               maximum: 2
-              default: 0.3
             seed:
               description: Generator seed (hairstyle, head shape, lights); added to the global seed.
               type: integer
               minimum: 0
-              default: 0
         fine:
           description: >
             Stage II (rule fine, issue #16) overrides for this subject: keys of
@@ -199,7 +193,6 @@ properties:
                 COLMAP pass on a subsample, then K equally spaced viewing azimuths, as the paper means).
               type: string
               enum: [time, angle]
-              default: time
             max_height:
               description: Downscale selected frames taller than this (pixels); unset keeps the video's size.
               type: integer
@@ -209,28 +202,23 @@ properties:
               type: number
               minimum: 0
               exclusiveMaximum: 1
-              default: 0.5
             blur_quantile:
               description: Also drop this lowest fraction of sharpness scores of the video (0 = off).
               type: number
               minimum: 0
               exclusiveMaximum: 1
-              default: 0.0
             rotate:
               description: Extra clockwise rotation (degrees) for videos whose rotation tag the decoder ignores.
               type: integer
               enum: [0, 90, 180, 270]
-              default: 0
             matcher:
               description: COLMAP matching, 'sequential' (circular window, loop closure for an orbit) or 'exhaustive' (all pairs, up to ~100 frames).
               type: string
               enum: [sequential, exhaustive]
-              default: sequential
             camera_model:
               description: Shared COLMAP camera, 'SIMPLE_RADIAL' (undistorted to PINHOLE afterwards) or 'PINHOLE'.
               type: string
               enum: [SIMPLE_RADIAL, PINHOLE]
-              default: SIMPLE_RADIAL
         synthetic_video:
           description: >
             For a 'video' subject without 'path': render a synthetic orbit video of a synthetic subject
@@ -337,7 +325,6 @@ properties:
         description: Factor turning USC-HairSalon coordinates into metres in the template head's frame.
         type: number
         exclusiveMinimum: 0
-        default: 1.0
   mediapipe_venv:
     description: >
       Separate virtual environment with mediapipe 0.10.21 for the 'mediapipe' landmark backend
@@ -360,19 +347,16 @@ properties:
           type: string
           enum: [gt, gt_offset]
         uniqueItems: true
-        default: [gt, gt_offset]
       offset_mm:
         description: Length of the rigid offset of the 'gt_offset' baseline, millimetres.
         type: number
         exclusiveMinimum: 0
-        default: 2.5
       offset_direction:
         description: Direction of the 'gt_offset' move in the subject's frame (normalised).
         type: array
         items: {type: number}
         minItems: 3
         maxItems: 3
-        default: [1.0, 0.0, 0.0]
       thresholds:
         description: Distance (mm) / angle (degrees) pairs of the precision, recall and F-score table.
         type: array
@@ -382,12 +366,10 @@ properties:
           items: {type: number, exclusiveMinimum: 0}
           minItems: 2
           maxItems: 2
-        default: [[2, 20], [3, 30], [4, 40]]
       num_points:
         description: Points per strand after arc-length resampling of both sides.
         type: integer
         minimum: 2
-        default: 100
       fine_methods:
         description: >
           Stage II methods (rule fine, issue #16) scored against ground truth beside the baselines:

@@ -3,5 +3,4 @@ from hairlib.pipeline.common import setup_logging
 from hairlib.pipeline.scene import video_frames
 
 setup_logging(snakemake.log[0])
-video_frames(snakemake.params.video, snakemake.output.frames, num_frames=int(snakemake.params.num_frames),
-             options=dict(snakemake.params.options))
+video_frames(snakemake.params.video, snakemake.output.frames, dict(snakemake.params.config))

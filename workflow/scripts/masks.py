@@ -4,4 +4,4 @@ from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 masks(snakemake.input.scene, snakemake.output.masks, snakemake.params.backend, dict(snakemake.params.options),
-      segnet=snakemake.input.get("segnet"), device=snakemake.params.device)
+      segnet=snakemake.input.get("segnet"), device=snakemake.params.device, threads=snakemake.threads)

@@ -1,7 +1,7 @@
 """Rule segnet: train the small hair/bust segmentation network on synthetic renders."""
-from hairlib.pipeline.preprocess import segnet
 from hairlib.pipeline.common import setup_logging
+from hairlib.pipeline.preprocess import segnet
 
 setup_logging(snakemake.log[0])
-segnet(snakemake.output.model, profile=snakemake.params.profile, device=snakemake.params.device,
-       seed=int(snakemake.params.seed))
+segnet(snakemake.output.model, dict(snakemake.params.config), device=snakemake.params.device,
+       threads=snakemake.threads)

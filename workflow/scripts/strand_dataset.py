@@ -3,5 +3,4 @@ from hairlib.pipeline.common import setup_logging
 from hairlib.pipeline.prior import strand_dataset
 
 setup_logging(snakemake.log[0])
-strand_dataset(snakemake.output.dataset, profile=snakemake.params.profile, seed=int(snakemake.params.seed),
-               usc_dir=snakemake.params.usc_dir, usc_scale=float(snakemake.params.usc_scale))
+strand_dataset(snakemake.output.dataset, dict(snakemake.params.config))

@@ -3,5 +3,5 @@ from hairlib.pipeline.common import setup_logging
 from hairlib.pipeline.prior import strand_vae
 
 setup_logging(snakemake.log[0])
-strand_vae(snakemake.input.dataset, snakemake.output.vae, profile=snakemake.params.profile,
-           device=snakemake.params.device, seed=int(snakemake.params.seed))
+strand_vae(snakemake.input.dataset, snakemake.output.vae, dict(snakemake.params.config),
+           device=snakemake.params.device, threads=snakemake.threads)

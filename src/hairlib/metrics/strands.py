@@ -36,7 +36,6 @@ from __future__ import annotations
 import itertools
 from concurrent.futures import ThreadPoolExecutor
 import logging
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -44,6 +43,7 @@ from pykdtree.kdtree import KDTree
 from scipy.spatial import cKDTree
 
 from hairlib.io.strandset import StrandSet, resample_strands
+from hairlib.metrics.config import StrandMetricConfig
 
 _WHERE = "hairlib.metrics.strands"
 log = logging.getLogger(__name__)
@@ -55,31 +55,7 @@ METRIC_COLUMNS: tuple[str, ...] = ("d_mm", "a_deg", "precision", "recall", "fsco
 _CHUNK = 1 << 18  # query points per KD-tree call (two calls run at a time): bounds memory to ~200 MB
 
 
-@dataclass
-class StrandMetricConfig:
-    """Settings of the strand metrics."""
-
-    num_points: int = 100
-    """Points per strand after arc-length resampling (both sides)."""
-    thresholds: tuple[tuple[float, float], ...] = ((2.0, 20.0), (3.0, 30.0), (4.0, 40.0))
-    """(distance in mm, angle in degrees) pairs, one output row each."""
-    max_strands: int | None = 50000
-    """A side with more strands is reduced to this many, drawn at random with ``seed``; None keeps all."""
-    seed: int = 0
-    """Seed of the strand subset (``default_rng([seed, 0])`` for pred, ``[seed, 1]`` for gt)."""
-
-    def validate(self) -> None:
-        if int(self.num_points) < 2:
-            raise ValueError(f"{_WHERE}: StrandMetricConfig.num_points must be >= 2, got {self.num_points}")
-        if len(self.thresholds) == 0:
-            raise ValueError(f"{_WHERE}: StrandMetricConfig.thresholds is empty")
-        for d, a in self.thresholds:
-            if not (np.isfinite(d) and d > 0):
-                raise ValueError(f"{_WHERE}: threshold distance must be a positive number of mm, got {d!r}")
-            if not (0 < a <= 90):
-                raise ValueError(f"{_WHERE}: threshold angle must lie in (0, 90] deg, got {a!r}")
-        if self.max_strands is not None and int(self.max_strands) < 1:
-            raise ValueError(f"{_WHERE}: StrandMetricConfig.max_strands must be >= 1 or None, got {self.max_strands}")
+# StrandMetricConfig lives in hairlib.metrics.config (the evaluation stage's typed config).
 
 
 def point_tangents(strands: np.ndarray) -> np.ndarray:

@@ -78,20 +78,35 @@ def publish_file(src: str | Path, out: str | Path) -> Path:
     return Path(out)
 
 
-def training_run_dir(out_pt: Path, name: str, profile: str, seed: int, inputs: Sequence[str | Path]) -> Path:
-    """``results/prior/runs/<name>-<key>/``: checkpoints, curves, reports and samples of one training run.
+def resolve_config(value, cls, key: str):
+    """``value`` as a ``cls`` config: returned as is, or rebuilt from the plain dict the workflow
+    passes as a param (:func:`hairlib.stage_config.config_dict`); ValueError naming ``key``."""
+    from ..stage_config import override
 
-    The key hashes the profile, seed, hairlib's prior code and the input files, so a rerun after
-    an interruption resumes from its checkpoints, while a changed setting, input or code starts
-    a fresh run instead of resuming an incompatible one.
+    if isinstance(value, cls):
+        return value
+    if not isinstance(value, dict):
+        raise ValueError(f"config key '{key}': expected a {cls.__name__} or a mapping, got {type(value).__name__}")
+    data = {k: v for k, v in value.items() if k != "__config__"}
+    return override(cls(), data, key)
+
+
+def training_run_dir(out_pt: Path, name: str, cfg, inputs: Sequence[str | Path],
+                     code: Sequence[str] = ("hairlib.prior",)) -> Path:
+    """``<out_pt's folder>/runs/<name>-<key>/``: checkpoints, curves, reports and samples of one training run.
+
+    The key hashes the resolved config (:func:`hairlib.stage_config.config_hash`: sizes, seed and
+    every other field), the import closure of the ``code`` modules and the input files, so a
+    rerun after an interruption resumes from its checkpoints, while a changed setting, input or
+    code starts a fresh run instead of resuming an incompatible one.
     """
     import hashlib
 
     from ..prior.training import file_sha256
     from ..provenance import package_hash
+    from ..stage_config import config_hash
 
-    h = hashlib.sha256(f"{profile}|{seed}|{package_hash('hairlib.prior')}".encode())
+    h = hashlib.sha256(f"{config_hash(cfg)}|{package_hash(*code)}".encode())
     for p in inputs:
         h.update(file_sha256(p).encode())
     return Path(out_pt).parent / "runs" / f"{name}-{h.hexdigest()[:12]}"
-

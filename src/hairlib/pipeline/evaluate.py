@@ -9,7 +9,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .common import atomic_file
+from .common import atomic_file, resolve_config
 
 log = logging.getLogger("hairlib")
 
@@ -34,7 +34,10 @@ def baseline(scene_dir: str | Path, method: str, out: str | Path, *, offset_mm: 
     """
     from ..io.strands import read_strands, write_strands
     from ..io.strandset import StrandSet
+    from ..metrics.config import BASELINES
 
+    if method not in BASELINES:
+        raise ValueError(f"baseline: unknown method {method!r} (config key 'evaluation.baselines': one of {list(BASELINES)})")
     gt = read_strands(find_gt_strands(scene_dir))
     if method == "gt":
         pred = gt
@@ -56,25 +59,24 @@ def baseline(scene_dir: str | Path, method: str, out: str | Path, *, offset_mm: 
 
 
 def evaluate(pred_path: str | Path, gt_path: str | Path, subject: str, method: str, out_csv: str | Path,
-             settings: dict[str, Any] | None = None):
+             settings: Any = None):
     """Rule ``evaluate_strands``: precision / recall / F-score and Chamfer of one prediction.
 
-    ``gt_path`` may be a strands file or a scene folder holding ``gt/strands.*``.
+    ``gt_path`` may be a strands file or a scene folder holding ``gt/strands.*``. ``settings``: a
+    :class:`hairlib.metrics.config.StrandMetricConfig` or a dict of its fields (unset: its
+    defaults); written as ``<out_csv stem>.config.json``.
     Returns the tidy table it wrote.
     """
     from ..io.strands import read_strands
-    from ..metrics.strands import StrandMetricConfig, evaluate_strands
+    from ..metrics.config import StrandMetricConfig
+    from ..metrics.strands import evaluate_strands
+    from ..stage_config import write_config
 
     gt_path = Path(gt_path)
     if gt_path.is_dir():
         gt_path = find_gt_strands(gt_path)
-    s = dict(settings or {})
-    cfg = StrandMetricConfig(
-        num_points=int(s.get("num_points", 100)),
-        thresholds=tuple(tuple(map(float, t)) for t in s.get("thresholds", ((2, 20), (3, 30), (4, 40)))),
-        max_strands=s.get("max_strands", 50000),
-        seed=int(s.get("seed", 0)),
-    )
+    cfg = resolve_config(dict(settings or {}), StrandMetricConfig, "evaluation")
+    write_config(cfg, Path(out_csv).with_suffix(".config.json"))
     pred, gt = read_strands(pred_path), read_strands(gt_path)
     log.info("evaluating %s (%d strands) against %s (%d strands)", pred_path, pred.num_strands, gt_path, gt.num_strands)
     df = evaluate_strands(pred, gt, subject=subject, method=method, config=cfg)

@@ -9,31 +9,29 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .common import atomic_output_dir
+from .common import atomic_output_dir, resolve_config
 
 log = logging.getLogger("hairlib")
 
-def synthetic_subject(out_dir: str | Path, settings: dict[str, Any], *, layout: str = "scene") -> Path:
-    """Rule ``synthetic_subject``: generate a subject with ground truth into ``out_dir``.
+def synthetic_subject(out_dir: str | Path, config: Any, *, layout: str = "scene") -> Path:
+    """Rule ``synthetic_subject``: generate a subject with ground truth into ``out_dir`` (its
+    resolved config also as ``out_dir/config.json``).
 
     Args:
-        settings: keys of :class:`hairlib.synth.subject.SyntheticSubjectConfig` (profile sizes
-            already resolved by the workflow).
+        config: a :class:`hairlib.synth.subject.SyntheticSubjectConfig` or a dict of its fields
+            (the workflow's, profile sizes resolved; a ``rig`` key is the field ``layout``).
         layout: "scene" (hairlib scene folder) or "h3ds" (the H3DS layout, millimetres).
     """
+    from ..stage_config import write_config
     from ..synth.subject import SyntheticSubjectConfig, generate_subject
 
-    settings = dict(settings)
-    if "rig" in settings:  # the config calls the camera layout 'rig' ('layout' is scene vs h3ds)
-        settings["layout"] = settings.pop("rig")
-    fields = SyntheticSubjectConfig.__dataclass_fields__
-    unknown = sorted(set(settings) - set(fields))
-    if unknown:
-        raise ValueError(f"synthetic subject settings: unknown key(s) {unknown}; known: {sorted(fields)}")
-    cfg = SyntheticSubjectConfig(**settings)
+    if isinstance(config, dict) and "rig" in config:  # the config calls the camera layout 'rig'
+        config = {**{k: v for k, v in config.items() if k != "rig"}, "layout": config["rig"]}
+    cfg = resolve_config(config, SyntheticSubjectConfig, "synthetic")
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
         generate_subject(tmp, cfg, layout=layout)
+        write_config(cfg, tmp / "config.json")
     log.info("synthetic subject written to %s", out_dir)
     return out_dir
 
@@ -107,40 +105,48 @@ def synthetic_video(out_dir: str | Path, settings: dict[str, Any]) -> Path:
     return out_dir
 
 
-def video_frames(video: str | Path, out_dir: str | Path, *, num_frames: int, options: dict[str, Any] | None = None) -> Path:
-    """Rule ``frames``: select ``num_frames`` sharp frames of a video (or frame folder) spread in
-    time or angle (:func:`hairlib.preprocess.frames.select_frames`), written atomically to
-    ``out_dir`` (NNN.png + frames.csv); on error nothing is written and an older ``out_dir`` stays.
+def video_frames(video: str | Path, out_dir: str | Path, config: Any) -> Path:
+    """Rule ``frames``: select ``config.num_frames`` sharp frames of a video (or frame folder) spread
+    in time or angle (:func:`hairlib.preprocess.frames.select_frames`), written atomically to
+    ``out_dir`` (NNN.png + frames.csv + config.json); on error nothing is written and an older
+    ``out_dir`` stays.
 
     Args:
-        options: other keyword arguments of ``select_frames`` (spread, max_height, min_sharpness,
-            blur_quantile, rotate); None values are dropped.
+        config: a :class:`hairlib.preprocess.config.VideoConfig` or a dict of its fields.
     """
+    from ..preprocess.config import VideoConfig
     from ..preprocess.frames import select_frames
+    from ..stage_config import write_config
 
-    opts = {k: v for k, v in (options or {}).items() if v is not None}
+    cfg = resolve_config(config, VideoConfig, "video")
+    opts = {k: v for k, v in cfg.frames_options().items() if v is not None}
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
-        sel = select_frames(video, tmp, int(num_frames), **opts)
+        sel = select_frames(video, tmp, int(cfg.num_frames), **opts)
+        write_config(cfg, tmp / "config.json")
     log.info("frames: %d of %d frames of %s selected (%s spread) -> %s", len(sel.paths), len(sel.records), video,
              sel.spread, out_dir)
     return out_dir
 
 
 def video_scene(frames_dir: str | Path, out_dir: str | Path, *, work_dir: str | Path,
-                options: dict[str, Any] | None = None, truth_dir: str | Path | None = None) -> Path:
+                options: dict[str, Any] | None = None, truth_dir: str | Path | None = None,
+                threads: int | None = None) -> Path:
     """Rule ``colmap``: COLMAP SfM of the selected frames and the normalised scene folder
     (:func:`hairlib.preprocess.normalise.build_video_scene`), written atomically to ``out_dir``.
     The scene is in SfM units (scene.json ``scene_units: sfm``); the head rule finds the factor to
     metres. ``work_dir`` keeps COLMAP's database and sparse model.
 
     Args:
-        options: keyword arguments of ``build_video_scene`` (matcher, camera_model, num_threads).
+        options: keyword arguments of ``build_video_scene`` (matcher, camera_model).
         truth_dir: a synthetic orbit-video folder whose masks and ground truth go into the scene.
+        threads: COLMAP's CPU threads (the rule's ``threads``; None: build_video_scene's default).
     """
     from ..preprocess.normalise import build_video_scene
 
     opts = {k: v for k, v in (options or {}).items() if v is not None}
+    if threads is not None:
+        opts["num_threads"] = int(threads)
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
         scene = build_video_scene(frames_dir, tmp, work_dir=work_dir, truth_dir=truth_dir, overwrite=True, **opts)

@@ -28,32 +28,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from hairlib.device import resolve_device
+from hairlib.device import configure_torch
+from hairlib.prior.config import DIFFUSION_PROFILES, DiffusionConfig
 from hairlib.prior.edm import EDMLoss, EDMPrecond, estimate_sigma_data
 from hairlib.prior.textures import TextureDataset
 from hairlib.prior.training import EMA, CheckpointManager, CurveLogger, LossGuard, atomic_torch_save
 from hairlib.prior.unet import UNet, UNetConfig
+from hairlib.stage_config import config_dict, override, write_config
 
 log = logging.getLogger(__name__)
 
-_OPT = {"lr": 1e-4, "betas": (0.95, 0.999), "eps": 1e-6, "weight_decay": 1e-3,
-        "inv_gamma": 20000.0, "power": 1.0, "warmup": 0.99, "latent_scale": "unit"}
-#: Sizes per profile (the lead moves this into hairlib.profiles).
-DIFFUSION_PROFILES: dict[str, dict[str, Any]] = {
-    "test": {"unet": {"model_channels": 16, "channel_mult": (1, 2), "num_blocks": 1, "attn_resolutions": (16,),
-                      "dropout": 0.0}, "batch_size": 8, "steps": 60, "ema_decay": 0.9, "checkpoint_every": 20,
-             "log_every": 5, "num_samples": 2, "sample_steps": 6, "eval_textures": 2, **_OPT, "lr": 1e-3,
-             "warmup": 0.9},
-    "preview": {"unet": {"model_channels": 32, "channel_mult": (1, 2, 2), "num_blocks": 1, "attn_resolutions": (8,),
-                         "dropout": 0.0}, "batch_size": 16, "steps": 2400, "ema_decay": 0.995,
-                "checkpoint_every": 400, "log_every": 10, "num_samples": 4, "sample_steps": 18,
-                "eval_textures": 8, **_OPT, "lr": 3e-4, "warmup": 0.98},
-    # EDM's DDPM++ CIFAR-10 32x32 network with the paper's optimiser.
-    "paper": {"unet": {"model_channels": 128, "channel_mult": (1, 2, 2), "num_blocks": 4, "attn_resolutions": (16,),
-                       "dropout": 0.1}, "batch_size": 64, "steps": 200_000, "ema_decay": 0.9999,
-              "checkpoint_every": 5000, "log_every": 100, "num_samples": 16, "sample_steps": 18,
-              "eval_textures": 32, **_OPT},
-}
 HELD_OUT_FRACTION = 0.1
 
 
@@ -78,17 +62,25 @@ class InverseLR(torch.optim.lr_scheduler.LRScheduler):
         return [base * f for base in self.base_lrs]
 
 
-def resolve_profile(profile: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The diffusion config of ``profile`` updated with ``overrides`` (a deep copy)."""
+def diffusion_config(profile: str, overrides: dict[str, Any] | None = None) -> DiffusionConfig:
+    """The ``profile``'s :class:`~hairlib.prior.config.DiffusionConfig` with ``overrides`` (fields;
+    ``unet`` takes a mapping of its sizes) applied; ValueError naming the config key."""
     if profile not in DIFFUSION_PROFILES:
         raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of {sorted(DIFFUSION_PROFILES)}")
-    cfg = copy.deepcopy(DIFFUSION_PROFILES[profile])
-    for k, v in (overrides or {}).items():
-        if k not in cfg:
-            raise ValueError(f"config key 'diffusion.{k}': unknown; known keys {sorted(cfg)}")
-        cfg[k] = {**cfg[k], **v} if isinstance(cfg[k], dict) else v
-    cfg["profile"] = profile
-    return cfg
+    return override(DIFFUSION_PROFILES[profile], overrides, "diffusion")
+
+
+def as_dict(cfg: DiffusionConfig, profile: str | None = None) -> dict[str, Any]:
+    """The plain-data form of ``cfg`` that the trainer, its checkpoints and ``diffusion.pt`` carry
+    (``profile``: the profile's name for the report, "custom" when unknown)."""
+    out = {k: v for k, v in config_dict(cfg).items() if k != "__config__"}
+    out["profile"] = profile or "custom"
+    return out
+
+
+def resolve_profile(profile: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """:func:`as_dict` of :func:`diffusion_config` (the plain config of ``profile``)."""
+    return as_dict(diffusion_config(profile, overrides), profile)
 
 
 def split_textures(ds: TextureDataset) -> tuple[np.ndarray, np.ndarray]:
@@ -138,25 +130,32 @@ def load_diffusion(path: str | Path, device: str | torch.device = "cpu") -> EDMP
 
 
 def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None, out_dir: str | Path, *,
-                          profile: str = "preview", device: str = "auto", seed: int = 0, resume: bool = True,
-                          overrides: dict[str, Any] | None = None, max_steps: int | None = None,
-                          evaluate: bool = True, num_threads: int | None = 2) -> Path:
-    """Train D on the latent textures; returns the path of ``out_dir/diffusion.pt``.
+                          config: DiffusionConfig | None = None, profile: str = "preview", device: Any = "auto",
+                          seed: int | None = None, resume: bool = True, overrides: dict[str, Any] | None = None,
+                          max_steps: int | None = None, evaluate: bool = True, num_threads: int | None = None) -> Path:
+    """Train D on the latent textures; returns the path of ``out_dir/diffusion.pt`` (and writes the
+    resolved config to ``out_dir/config.json``).
 
     Args:
         textures_npz: output of :func:`hairlib.prior.textures.build_texture_dataset`.
         vae_path: the strand VAE (for decoding samples in the evaluation); may be None
             when ``evaluate`` is False.
+        config: the resolved config (rule ``diffusion_prior``); None: the ``profile``'s.
+        device: config key ``device`` or a ``torch.device``.
+        seed: replaces the config's ``seed`` when given.
         resume: continue from the newest checkpoint in ``out_dir/checkpoints/diffusion``.
+        overrides: config fields to replace.
         max_steps: stop after this many steps (checkpoint written) without finishing,
-            to simulate an interrupted run; None runs the profile's ``steps``.
-        num_threads: ``torch.set_num_threads`` (None leaves it). On a CPU shared with other
-            jobs 1 thread can be far faster than 2 (spin-waiting threads).
+            to simulate an interrupted run; None runs the config's ``steps``.
+        num_threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
+            On a CPU shared with other jobs 1 thread can be far faster than 2 (spin-waiting threads).
     """
-    if num_threads is not None:
-        torch.set_num_threads(int(num_threads))
-    cfg = resolve_profile(profile, overrides)
-    dev = resolve_device(device)
+    dcfg = config if config is not None else diffusion_config(profile)
+    dcfg = override(dcfg, {**(overrides or {}), **({} if seed is None else {"seed": int(seed)})}, "diffusion")
+    seed = int(dcfg.seed)
+    cfg = as_dict(dcfg, profile if config is None else None)
+    dev = configure_torch(device, num_threads)
+    write_config(dcfg, Path(out_dir) / "config.json")
     out = Path(out_dir)
     ds = TextureDataset(textures_npz)
     if ds.resolution != 256:
@@ -176,7 +175,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
     ema = EMA(model, cfg["ema_decay"])
     gen = torch.Generator().manual_seed(seed)
     ckpt = CheckpointManager(out / "checkpoints" / "diffusion", cfg["checkpoint_every"], keep=3)
-    guard = LossGuard(checkpoints=ckpt)
+    guard = LossGuard(checkpoints=ckpt, every=int(cfg["log_every"]))
     info = ckpt.resume(model=model, optimizer=opt, scheduler=sched, ema=ema, generators={"batch": gen},
                        map_location=dev) if resume else None
     step = 0
@@ -196,7 +195,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
         offs = torch.randint(0, 8, (cfg["batch_size"], 2), generator=gen).numpy()
         y, m = ds.batch(tex, offs)
         loss = loss_fn(model, model.to_diffusion(y.to(dev)), m.to(dev), generator=gen)
-        guard.check(step + 1, {"total": loss})
+        guard.observe(step + 1, {"total": loss})  # checked every log_every steps, no per-step sync
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -211,6 +210,7 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
         if ckpt.due(step) or step == total:
             ckpt.save(step, model=model, optimizer=opt, scheduler=sched, ema=ema, config=cfg,
                       generators={"batch": gen}, extra={"guard": guard.state_dict()})
+    guard.flush()
     curves.plot()
     timing = {"train_wall_s": time.perf_counter() - wall0, "train_cpu_s": time.process_time() - cpu0}
     if step < int(cfg["steps"]):

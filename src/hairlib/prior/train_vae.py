@@ -4,9 +4,12 @@ Layout under ``out_dir``: ``strand_vae.pt`` (final weights, model config, resolv
 config, dataset SHA-256, timings), ``checkpoints/vae/ckpt_step{N}.pt``, ``curves/vae.{csv,png}``,
 ``reports/vae_eval.{csv,md}`` (held-out errors per style).
 
-Optimiser: Adam (fused) with cosine annealing of the learning rate (profile keys ``lr``,
-``lr_min``; ``warmup`` linear warm-up steps; ``decay_frac``, the share of the run the cosine spans
-after a constant phase; ``enc_lr_mult``, the encoder's rate over the decoder's). The ``paper``
+The config is a :class:`hairlib.prior.config.StrandVAEConfig` (profiles in
+``hairlib.prior.config.VAE_PROFILES``; the measurements behind the preview values:
+benchmarks/reports/vae_preview_profile.md). Optimiser: Adam (fused) with cosine annealing of the
+learning rate (fields ``lr``, ``lr_min``; ``warmup`` linear warm-up steps; ``decay_frac``, the share
+of the run the cosine spans after a constant phase; ``enc_lr_mult``, the encoder's rate over the
+decoder's). The ``paper``
 profile is the paper's verbatim (1e-4 -> 1e-5); ``test`` starts at 1e-3 and ``preview`` at 2e-3
 (-> 1e-5, after 500 warm-up steps) so that their few thousand CPU steps converge (``test`` also
 clips the gradient norm). Held-out strands are
@@ -15,7 +18,6 @@ those of every ``holdout_every``-th hairstyle (never seen in training).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import time
@@ -28,64 +30,26 @@ import numpy as np
 import pandas as pd
 import torch
 
-from hairlib.device import resolve_device
-from hairlib.prior.augment import AugmentConfig, augment_strands
+from hairlib.device import configure_torch
+from hairlib.prior.augment import augment_strands
+from hairlib.prior.config import VAE_PROFILES, StrandVAEConfig
 from hairlib.prior.dataset import load_strand_dataset
 from hairlib.prior.training import (CheckpointManager, CurveLogger, LossGuard, StealMeter, atomic_torch_save,
                                    file_sha256)
 from hairlib.prior.vae import LAMBDA_C, LAMBDA_D, LAMBDA_KL, StrandVAE, curvatures, unit_tangents
+from hairlib.stage_config import config_dict, override, write_config
 
 log = logging.getLogger("hairlib.prior")
 
-_AUG_LIGHT = asdict(AugmentConfig(p_flip=0.5, p_rotate=0.5, rotate_max_deg=30.0, p_stretch=0.2, p_curl=0.1, p_cut=0.2))
+def vae_config(profile: str, overrides: dict[str, Any] | None = None) -> StrandVAEConfig:
+    """The ``profile``'s :class:`StrandVAEConfig` with ``overrides`` (field names) applied.
 
-#: Sizes per profile (the lead moves this into hairlib.profiles).
-VAE_PROFILES: dict[str, dict[str, Any]] = {
-    "test": {
-        "dataset": {"num_hairstyles": 9, "strands_per_hairstyle": 40},
-        "model": {"enc_block": "basic", "enc_layers": [1, 1], "enc_widths": [16, 32], "dec_layers": 3, "dec_width": 32},
-        "steps": 60, "batch": 64, "lr": 1e-3, "lr_min": 1e-5, "warmup": 10, "decay_frac": 1.0, "enc_lr_mult": 1.0,
-        "grad_clip": 10.0, "compile": False, "ckpt_every": 20, "keep": 2,
-        "holdout_every": 3, "augment": _AUG_LIGHT, "aug_prob": 0.5,
-    },
-    "preview": {
-        "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 200},
-        "model": {"enc_block": "basic", "enc_layers": [1, 1, 1], "enc_widths": [16, 32, 64],
-                  "dec_layers": 4, "dec_width": 64, "enc_norm": "none"},
-        # Measured on the preview data (held-out mean point error straight / wavy / curly, mm; full
-        # sweep in benchmarks/reports/vae_preview_sweep.md). 4-stage encoder [16, 32, 64, 128], no
-        # normalisation: 6000 x 128 steps 2.4 / 3.5 / 4.4; 12000 x 64 (the same compute) 1.5 / 2.6 /
-        # 3.1; 24000 x 32 1.8 / 2.8 / 3.4; 16000 x 64 at lr 2e-3 1.20 / 2.04 / 2.60 (BatchNorm, 6000
-        # x 128: 3.3 / 4.1 / 4.6; lr 3e-3 diverged; clipping the gradient norm at 10 slowed the
-        # early steps ~10x). Its last stage (13 positions) aliased long strands' waves: this
-        # 3-stage encoder flattens 25 positions, runs 36 against 29 it/s and gave, 8000 steps,
-        # 1.76 / 2.71 / 3.41 against 2.07 / 3.13 / 3.92; 16000 steps 1.12 / 2.01 / 2.53 (491 s,
-        # 2 threads, idle); 18000 steps 1.02 / 1.89 / 2.42 (one thread beside another run). A
-        # 2-thread 18000-step run without warm-up stopped on a loss spike at step 447. With the
-        # decoder's shared first layer and the compiled loss (``compile``): 1.11 / 1.90 / 2.40, trained
-        # in 497.5 s in `make run` (738 s alone on a loaded host); eager before: 1.01 / 1.85 / 2.35 in
-        # 606.9 s. Seed 1, one thread: 1.01 / 1.74 / 2.21 (benchmarks/reports/vae_preview_compiled.md).
-        "steps": 18000, "batch": 64, "lr": 2e-3, "lr_min": 1e-5, "warmup": 500, "decay_frac": 1.0,
-        "enc_lr_mult": 1.0, "grad_clip": None, "compile": True, "ckpt_every": 1000, "keep": 2,
-        "holdout_every": 20, "augment": _AUG_LIGHT, "aug_prob": 0.5,
-    },
-    # paper: ResNet-50 encoder (bottleneck [3, 4, 6, 3]), SIREN 8 x 256, Adam 1e-4 -> 1e-5 cosine.
-    "paper": {
-        "dataset": {"num_hairstyles": 343, "strands_per_hairstyle": 10000},
-        "model": {"enc_block": "bottleneck", "enc_layers": [3, 4, 6, 3], "enc_widths": [64, 128, 256, 512],
-                  "dec_layers": 8, "dec_width": 256},
-        "steps": 300_000, "batch": 512, "lr": 1e-4, "lr_min": 1e-5, "warmup": 0, "decay_frac": 1.0,
-        "enc_lr_mult": 1.0, "grad_clip": None, "compile": False, "ckpt_every": 5000, "keep": 3,
-        "holdout_every": 20, "augment": asdict(AugmentConfig()), "aug_prob": 1.0,
-    },
-}
-
-
-def vae_profile(profile: str) -> dict[str, Any]:
-    """A deep copy of ``VAE_PROFILES[profile]``; ValueError naming config key ``profile``."""
+    Raises:
+        ValueError: unknown profile (naming config key ``profile``) or a bad override.
+    """
     if profile not in VAE_PROFILES:
         raise ValueError(f"config key 'profile': unknown profile {profile!r}; choose one of {sorted(VAE_PROFILES)}")
-    return json.loads(json.dumps(VAE_PROFILES[profile]))
+    return override(VAE_PROFILES[profile], overrides, "strand_vae")
 
 
 def split_holdout(hairstyle: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -160,32 +124,36 @@ def _lr_factor(steps: int, warmup: int, lr: float, lr_min: float, decay_frac: fl
     return factor
 
 
-def make_optimizer(model: StrandVAE, cfg: dict[str, Any], device: torch.device) -> torch.optim.Adam:
-    """Adam over the encoder (lr x ``enc_lr_mult``) and decoder (lr) groups of a profile ``cfg``.
+def make_optimizer(model: StrandVAE, cfg: StrandVAEConfig, device: torch.device) -> torch.optim.Adam:
+    """Adam over the encoder (lr x ``enc_lr_mult``) and decoder (lr) groups of ``cfg``.
 
     Fused (one kernel per parameter group; ~4 % faster steps on the 2-core CPU, same update) on CPU and CUDA.
     """
-    groups = [{"params": model.encoder.parameters(), "lr": cfg["lr"] * cfg["enc_lr_mult"]},
-              {"params": model.decoder.parameters(), "lr": cfg["lr"]}]
-    return torch.optim.Adam(groups, lr=cfg["lr"], fused=device.type in ("cpu", "cuda"))
+    groups = [{"params": model.encoder.parameters(), "lr": cfg.lr * cfg.enc_lr_mult},
+              {"params": model.decoder.parameters(), "lr": cfg.lr}]
+    return torch.optim.Adam(groups, lr=cfg.lr, fused=device.type in ("cpu", "cuda"))
 
 
-def make_loss(model: StrandVAE, cfg: dict[str, Any]) -> Callable[[torch.Tensor], dict[str, torch.Tensor]]:
-    """The training loss of a profile ``cfg``: ``model.loss`` with its lambda weights (the paper's unless
-    ``cfg`` sets ``lambda_d`` / ``lambda_c`` / ``lambda_kl``), (B, L, 3) metre strands -> dict of terms.
+def loss_weights(cfg: StrandVAEConfig) -> dict[str, float]:
+    """The lambda weights of ``model.loss``: the paper's, lambda_c = 0 without ``with_curvature``."""
+    return {"lambda_d": LAMBDA_D, "lambda_c": LAMBDA_C if cfg.with_curvature else 0.0, "lambda_kl": LAMBDA_KL}
 
-    With profile key ``compile`` true the loss (forward and backward) goes through ``torch.compile``
+
+def make_loss(model: StrandVAE, cfg: StrandVAEConfig) -> Callable[[torch.Tensor], dict[str, torch.Tensor]]:
+    """The training loss of ``cfg``: ``model.loss`` with :func:`loss_weights`, (B, L, 3) metre strands
+    -> dict of terms.
+
+    With ``cfg.compile`` the loss (forward and backward) goes through ``torch.compile``
     (Inductor's fused C++ kernels on the CPU: 26.3 against 21.3 preview it/s on the 2-core CPU; about
     40 s to compile with a cold cache, 2-3 s from Inductor's cache). A compile failure raises
     RuntimeError naming the key.
     """
-    weights = {"lambda_d": float(cfg.get("lambda_d", LAMBDA_D)), "lambda_c": float(cfg.get("lambda_c", LAMBDA_C)),
-               "lambda_kl": float(cfg.get("lambda_kl", LAMBDA_KL))}
+    weights = loss_weights(cfg)
 
     def loss(x: torch.Tensor) -> dict[str, torch.Tensor]:
         return model.loss(x, **weights)
 
-    if not cfg.get("compile", False):
+    if not cfg.compile:
         return loss
     compiled = torch.compile(loss)
     first = [True]
@@ -197,64 +165,63 @@ def make_loss(model: StrandVAE, cfg: dict[str, Any]) -> Callable[[torch.Tensor],
         try:
             out = compiled(x)
         except Exception as exc:  # noqa: BLE001 -- re-raised with the config key to change
-            raise RuntimeError(f"profile key 'compile': torch.compile of the strand VAE loss failed "
-                               f"({type(exc).__name__}: {exc}); set compile to false (overrides) to train eagerly") from exc
+            raise RuntimeError(f"config key 'strand_vae.compile': torch.compile of the strand VAE loss failed "
+                               f"({type(exc).__name__}: {exc}); set compile to false to train eagerly") from exc
         first[0] = False
         log.info("strand VAE: loss compiled (torch.compile, first call) in %.1f s", time.perf_counter() - t0)
         return out
     return checked
 
 
-def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: str, device: str = "auto", seed: int = 0,
-                     resume: bool = True, with_curvature: bool = True,
+def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, config: StrandVAEConfig | None = None,
+                     profile: str = "preview", device: Any = "auto", threads: int | None = None,
+                     seed: int | None = None, resume: bool = True, with_curvature: bool | None = None,
                      overrides: dict[str, Any] | None = None) -> Path:
-    """Train the strand VAE on ``dataset_npz`` and write ``out_dir/strand_vae.pt`` (returned).
+    """Train the strand VAE on ``dataset_npz`` and write ``out_dir/strand_vae.pt`` (returned) and
+    ``out_dir/config.json`` (the resolved config).
 
     Args:
-        profile: "test" | "preview" | "paper" (:data:`VAE_PROFILES`).
-        device: config key ``device`` ("auto", "cpu", "cuda[:N]", "mps").
-        seed: torch / numpy seed of initialisation, batches, augmentation and the VAE noise.
+        config: the resolved config (rule ``strand_vae``); None: the ``profile``'s
+            (:data:`hairlib.prior.config.VAE_PROFILES`).
+        device: config key ``device`` or a ``torch.device``.
+        threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
+        seed, with_curvature: replace the config's fields when given.
         resume: continue from the newest checkpoint in ``out_dir/checkpoints/vae``.
-        with_curvature: False sets lambda_c = 0 (the paper's ablation).
-        overrides: top-level profile keys to replace (e.g. ``{"steps": 10}``).
+        overrides: fields to replace (e.g. ``{"steps": 10}``).
     """
-    cfg = vae_profile(profile)
-    for k, v in (overrides or {}).items():
-        if k not in cfg:
-            raise ValueError(f"prior/train_vae.py: unknown override key {k!r}; known: {sorted(cfg)}")
-        cfg[k] = v
-    cfg.update({"profile": profile, "seed": int(seed), "lambda_d": LAMBDA_D, "lambda_kl": LAMBDA_KL,
-                "lambda_c": LAMBDA_C if with_curvature else 0.0})
+    cfg = config if config is not None else vae_config(profile)
+    extra_fields = {k: v for k, v in (("seed", seed), ("with_curvature", with_curvature)) if v is not None}
+    cfg = override(cfg, {**(overrides or {}), **extra_fields}, "strand_vae")
+    seed = int(cfg.seed)
     dataset_npz, out_dir = Path(dataset_npz), Path(out_dir)
-    dev = resolve_device(device)
-    if dev.type == "cpu":
-        torch.set_num_threads(min(2, torch.get_num_threads()))
+    dev = configure_torch(device, threads)
     data = load_strand_dataset(dataset_npz)
-    cfg["dataset_sha256"] = file_sha256(dataset_npz)
-    train_idx, held_idx = split_holdout(data["hairstyle"], cfg["holdout_every"])
+    # what a checkpoint must match to be resumed: the config, the loss weights, the data
+    ck_cfg = {**config_dict(cfg), **loss_weights(cfg), "dataset_sha256": file_sha256(dataset_npz)}
+    train_idx, held_idx = split_holdout(data["hairstyle"], cfg.holdout_every)
     if len(train_idx) == 0:
-        raise ValueError(f"{dataset_npz}: no training strands after holding out every {cfg['holdout_every']}th hairstyle")
+        raise ValueError(f"{dataset_npz}: no training strands after holding out every {cfg.holdout_every}th hairstyle")
     train = data["strands"][train_idx].astype(np.float32)
-    aug_cfg = AugmentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["augment"].items()})
+    aug_cfg = cfg.augment
+    write_config(cfg, out_dir / "config.json")
 
     torch.manual_seed(seed)
     np.random.seed(seed)
     rng = np.random.default_rng(seed)
-    model = StrandVAE({**cfg["model"], "num_points": train.shape[1]}).to(dev)
+    model = StrandVAE({**asdict(cfg.model), "num_points": train.shape[1]}).to(dev)
     opt = make_optimizer(model, cfg, dev)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(int(cfg["steps"]), int(cfg["warmup"]),
-                                                              float(cfg["lr"]), float(cfg["lr_min"]),
-                                                              float(cfg["decay_frac"])))
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(int(cfg.steps), int(cfg.warmup), float(cfg.lr),
+                                                              float(cfg.lr_min), float(cfg.decay_frac)))
     loss_fn = make_loss(model, cfg)
-    ckpt = CheckpointManager(out_dir / "checkpoints" / "vae", cfg["ckpt_every"], cfg["keep"])
-    guard = LossGuard(checkpoints=ckpt)
+    ckpt = CheckpointManager(out_dir / "checkpoints" / "vae", cfg.ckpt_every, cfg.keep)
+    guard = LossGuard(checkpoints=ckpt, every=cfg.guard_every)
     start, wall_done, cpu_done = 0, 0.0, 0.0
     if not resume and ckpt.clear():
         log.info("strand VAE: resume=False, removed old checkpoints in %s", ckpt.directory)
     if resume:
         info = ckpt.resume(model=model, optimizer=opt, scheduler=sched, generators={"batch": rng}, map_location=dev)
         if info is not None:
-            diff = sorted(k for k in set(cfg) | set(info["config"]) if cfg.get(k) != info["config"].get(k))
+            diff = sorted(k for k in set(ck_cfg) | set(info["config"]) if ck_cfg.get(k) != info["config"].get(k))
             if diff:
                 raise ValueError(f"{info['path']}: checkpoint config differs from this run in keys {diff}; "
                                  "use resume=False or another out_dir")
@@ -264,23 +231,23 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
             log.info("strand VAE: resumed from %s at step %d", info["path"], start)
     curves = CurveLogger(out_dir / "curves" / "vae.csv", out_dir / "curves" / "vae.png",
                          resume_step=start if start > 0 else None)
-    steps, bs = int(cfg["steps"]), int(cfg["batch"])
+    steps, bs = int(cfg.steps), int(cfg.batch)
     every_log = max(1, steps // 20)
     model.train()
     t0, c0, t_last = time.perf_counter(), time.process_time(), time.perf_counter()
     steal = StealMeter()
     for step in range(start, steps):
         batch = train[rng.integers(0, len(train), bs)]
-        use = rng.random(bs) < cfg["aug_prob"]
+        use = rng.random(bs) < cfg.aug_prob
         if use.any():
             batch[use] = augment_strands(batch[use], rng, aug_cfg)
         x = torch.from_numpy(batch).to(dev)
         terms = loss_fn(x)
-        guard.check(step + 1, terms)
+        guard.observe(step + 1, terms)  # checked every cfg.guard_every steps, no per-step sync
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
-        if cfg["grad_clip"]:
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg["grad_clip"])
+        if cfg.grad_clip:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
         lr = opt.param_groups[-1]["lr"]  # the base rate (the decoder's)
         sched.step()
@@ -289,22 +256,23 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
             curves.log(done, {k: v.item() for k, v in terms.items()}, lr)
         if done % every_log == 0 or done == steps:
             now = time.perf_counter()
-            log.info("strand VAE %s: step %d/%d (%.0f%%) total %.4g pos %.4g dir %.4g curv %.4g kl %.4g lr %.2e, %.2f it/s",
-                     profile, done, steps, 100 * done / steps, *(terms[k].item() for k in ("total", "pos", "dir", "curv", "kl")),
+            log.info("strand VAE: step %d/%d (%.0f%%) total %.4g pos %.4g dir %.4g curv %.4g kl %.4g lr %.2e, %.2f it/s",
+                     done, steps, 100 * done / steps, *(terms[k].item() for k in ("total", "pos", "dir", "curv", "kl")),
                      lr, every_log / max(now - t_last, 1e-9))
             t_last = now
         if ckpt.due(done) or done == steps:
             extra = {"guard": guard.state_dict(), "wall_s": wall_done + time.perf_counter() - t0,
                      "cpu_s": cpu_done + time.process_time() - c0}
-            ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=cfg, generators={"batch": rng},
+            ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=ck_cfg, generators={"batch": rng},
                       extra=extra)
             curves.plot()
     wall = wall_done + time.perf_counter() - t0
     cpu = cpu_done + time.process_time() - c0
     stolen = steal.share()
     model.eval()
-    out = atomic_torch_save({"model": model.state_dict(), "model_config": model.config, "config": cfg,
-                             "dataset_sha256": cfg["dataset_sha256"], "steps": steps,
+    guard.flush()
+    out = atomic_torch_save({"model": model.state_dict(), "model_config": model.config, "config": ck_cfg,
+                             "dataset_sha256": ck_cfg["dataset_sha256"], "steps": steps,
                              "train_wall_s": wall, "train_cpu_s": cpu, "cpu_steal_share": stolen},
                             out_dir / "strand_vae.pt")
     log.info("strand VAE: %d steps in %.1f s wall, %.1f s CPU -> %s (this process's part: %s of the machine's CPU "
@@ -317,14 +285,15 @@ def train_strand_vae(dataset_npz: str | Path, out_dir: str | Path, *, profile: s
 
 
 def run_curvature_ablation(dataset_npz: str | Path, out_dir: str | Path, *, profile: str = "preview",
-                           device: str = "auto", seed: int = 0, resume: bool = True) -> pd.DataFrame:
+                           device: Any = "auto", seed: int = 0, resume: bool = True,
+                           threads: int | None = None) -> pd.DataFrame:
     """Train with and without the curvature term (``out_dir/with_curv``, ``out_dir/no_curv``);
     returns and writes ``out_dir/reports/vae_ablation.{csv,md}`` (held-out errors side by side)."""
     out_dir = Path(out_dir)
     tables = []
     for tag, flag in (("with_curv", True), ("no_curv", False)):
         train_strand_vae(dataset_npz, out_dir / tag, profile=profile, device=device, seed=seed, resume=resume,
-                         with_curvature=flag)
+                         with_curvature=flag, threads=threads)
         df = pd.read_csv(out_dir / tag / "reports" / "vae_eval.csv")
         df.insert(0, "lambda_c", LAMBDA_C if flag else 0.0)
         tables.append(df)

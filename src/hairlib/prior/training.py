@@ -281,10 +281,14 @@ class LossGuard:
         warmup: no explosion check before this many good values were seen.
         monitor: key of the loss dict to test for explosion (default: "total").
         checkpoints: the run's CheckpointManager (its last path is named in the message).
+        every: :meth:`observe` keeps the loss terms on their device and checks them every
+            ``every`` steps with one transfer (no per-step ``.item()`` sync on a GPU); the
+            message still names the first bad step. Call :meth:`flush` before saving a
+            checkpoint, so that no checkpoint holds weights of an unchecked step.
     """
 
     def __init__(self, explode_factor: float = 20.0, window: int = 100, warmup: int = 20, monitor: str = "total",
-                 checkpoints: CheckpointManager | None = None) -> None:
+                 checkpoints: CheckpointManager | None = None, every: int = 1) -> None:
         if explode_factor <= 1.0:
             raise ValueError(f"prior/training.py: LossGuard explode_factor must be > 1, got {explode_factor}")
         self.explode_factor = float(explode_factor)
@@ -293,6 +297,10 @@ class LossGuard:
         self.monitor = monitor
         self.checkpoints = checkpoints
         self.history: deque[float] = deque(maxlen=self.window)
+        if int(every) < 1:
+            raise ValueError(f"prior/training.py: LossGuard every must be >= 1, got {every}")
+        self.every = int(every)
+        self._pending: list[tuple[int, tuple[str, ...], torch.Tensor]] = []
 
     def _fail(self, step: int, losses: Mapping[str, float], why: str) -> None:
         terms = ", ".join(f"{k}={v:.6g}" for k, v in losses.items())
@@ -314,7 +322,27 @@ class LossGuard:
                                        f"median {med:.6g}")
         self.history.append(value)
 
+    def observe(self, step: int, losses: Mapping[str, torch.Tensor]) -> None:
+        """Queue one step's loss terms (0-d tensors) without a device sync; every ``every`` steps
+        :meth:`flush` checks the queued steps in order (TrainingDiverged naming the first bad one)."""
+        keys = tuple(losses)
+        row = torch.stack([(v.detach() if torch.is_tensor(v) else torch.tensor(float(v))).float().reshape(())
+                           for v in losses.values()])
+        self._pending.append((int(step), keys, row))
+        if len(self._pending) >= self.every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Check every queued step (one device-to-host copy for all of them)."""
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        rows = torch.stack([r.to(pending[0][2].device) for _, _, r in pending]).cpu().tolist()
+        for (step, keys, _), vals in zip(pending, rows):
+            self.check(step, dict(zip(keys, vals)))
+
     def state_dict(self) -> dict[str, Any]:
+        self.flush()
         return {"history": list(self.history)}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:

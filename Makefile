@@ -21,6 +21,7 @@ $(STAMP): pyproject.toml requirements.lock
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)"
 	$(BIN)/python -m pip install --quiet -c requirements.lock -e ".[test]"
+	$(BIN)/python -m pip install --quiet --no-deps -c requirements.lock h3ds  # its opencv-python would shadow cv2
 	$(BIN)/python -c "import torch, hairlib, mitsuba, pxr, cv2, snakemake; print('environment ok: torch', torch.__version__)"
 	touch $(STAMP)
 

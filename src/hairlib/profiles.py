@@ -33,6 +33,7 @@ STAGES: dict[str, str] = {
     "evaluation": "hairlib.metrics.config",
     "fine": "hairlib.fine.config",
     "surface": "hairlib.surface.config",
+    "coarse": "hairlib.coarse.config",
 }
 
 

@@ -167,6 +167,17 @@ properties:
               description: Generator seed (hairstyle, head shape, lights); added to the global seed.
               type: integer
               minimum: 0
+        coarse:
+          description: >
+            Stage I (rule coarse, issue #13) overrides for this subject: keys of
+            hairlib.coarse.config.CoarseConfig (backend grid | mlp | oracle, iterations, grid_res,
+            holdout, refine_cameras, w_*, ...); unset keys come from the profile.
+          type: object
+          default: {}
+          properties:
+            backend:
+              type: string
+              enum: [grid, mlp, oracle]
         fine:
           description: >
             Stage II (rule fine, issue #16) overrides for this subject: keys of

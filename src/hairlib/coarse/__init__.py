@@ -1,10 +1,9 @@
 """Stage I, coarse volumetric reconstruction: hair SDF, bust SDF, colour and orientation fields
-(paper Sec. 3.3). Planned files: fields.py, renderer.py (NeuS), losses.py, trainer.py."""
+(paper Sec. 3.3; issue #13).
 
-from __future__ import annotations
-
-from pathlib import Path
-
-
-def fit_coarse(scene_dir: Path, orientation_dir: Path, head_dir: Path, out_dir: Path, profile: str, device: str) -> None:
-    raise NotImplementedError("Stage I coarse reconstruction is not built yet (no issue filed yet; see ARCHITECTURE.md)")
+config (CoarseConfig, profiles), data (inputs in the unit frame), fields_base / fields_grid /
+fields_mlp (the two backends), sampler (visual hull, hierarchical sampling, sphere tracing),
+renderer (NeuS with two SDFs), losses, refine (camera corrections), trainer, export (grids,
+meshes, renders); grids (the output contract); oracle (ground-truth SDFs) and evaluate (metrics)
+are written by their own engineers. The rule's entry function is hairlib.pipeline.coarse:coarse.
+"""

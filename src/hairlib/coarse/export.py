@@ -1,0 +1,151 @@
+"""Stage I outputs: SDF grids (the contract of :mod:`hairlib.coarse.grids`, world frame, metres),
+marching-cubes meshes, validation renders and held-out mask IoU.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hairlib.geometry.rays import pixel_rays
+
+from .config import CoarseConfig
+from .data import CoarseData
+from .fields_base import CoarseFields
+from .grids import save_grid
+from .losses import projected_angle
+from .renderer import render_image_rays
+from .sampler import sphere_trace
+
+log = logging.getLogger("hairlib.coarse")
+
+
+@torch.no_grad()
+def sample_fields(fields: CoarseFields, res: int, chunk: int = 65536) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """f_hair, f_bust (res, res, res) and unit beta (res, res, res, 3) over [-1, 1]^3 (unit frame, i along x)."""
+    fields.prepare()
+    dev = next(fields.parameters()).device
+    a = torch.linspace(-1, 1, res, device=dev)
+    X = torch.stack(torch.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
+    sh, sb, be = [], [], []
+    for s in range(0, X.shape[0], chunk):
+        h, b = fields.sdf(X[s:s + chunk])
+        sh.append(h)
+        sb.append(b)
+        be.append(fields.beta_at(X[s:s + chunk]))
+    beta = torch.cat(be)
+    beta = beta / beta.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    shp = (res, res, res)
+    return (torch.cat(sh).reshape(shp).cpu().numpy(), torch.cat(sb).reshape(shp).cpu().numpy(),
+            beta.reshape(*shp, 3).cpu().numpy())
+
+
+def marching_cubes_mesh(sdf: np.ndarray, bbox_min: np.ndarray, bbox_max: np.ndarray):
+    """Zero level set of a grid (world frame) as a trimesh.Trimesh, or None when there is none."""
+    import trimesh
+    from skimage.measure import marching_cubes
+
+    if not (sdf.min() < 0 < sdf.max()):
+        return None
+    spacing = (bbox_max - bbox_min) / (np.array(sdf.shape) - 1)
+    v, f, _, _ = marching_cubes(sdf, level=0.0, spacing=tuple(float(s) for s in spacing))
+    # skimage's faces wind for a field that grows inwards; ours is negative inside: flip
+    return trimesh.Trimesh(v + bbox_min, f[:, ::-1], process=False)
+
+
+def export_fields(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_dir: Path) -> dict:
+    """Write hair_sdf.npz (with ``orientation``), bust_sdf.npz, hair.ply, bust.ply into ``out_dir``."""
+    sh, sb, beta = sample_fields(fields, cfg.export_resolution)
+    r, c = data.radius, data.centre
+    lo, hi = c - r, c + r
+    save_grid(out_dir / "hair_sdf.npz", sh * r, lo, hi, orientation=beta)
+    save_grid(out_dir / "bust_sdf.npz", sb * r, lo, hi)
+    info = {}
+    for name, g in (("hair", sh), ("bust", sb)):
+        mesh = marching_cubes_mesh(g * r, lo, hi)
+        if mesh is None:
+            raise ValueError(f"coarse: the {name} SDF has no zero level set inside the bounding sphere "
+                             f"(min {g.min() * r:.4g} m, max {g.max() * r:.4g} m): training failed")
+        tmp = out_dir / f".{name}.tmp.ply"
+        mesh.export(tmp)
+        tmp.replace(out_dir / f"{name}.ply")
+        info[f"{name}_mesh_vertices"] = int(len(mesh.vertices))
+        info[f"{name}_volume_m3"] = float(abs(mesh.volume)) if mesh.is_watertight else None
+    return info
+
+
+@torch.no_grad()
+def render_view(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, v: int, cams=None,
+                stride: int = 1) -> dict[str, np.ndarray]:
+    """Render view ``v`` (index into data) every ``stride`` pixels: ``rgb`` (H', W', 3), ``hair``,
+    ``bust``, ``person`` (H', W'), ``normal`` (H', W', 3) world-frame unit normals, ``angle`` (H', W')
+    projected beta at the sphere-traced hair surface (ANGLE_CONVENTION; NaN off the hair)."""
+    from .trainer import ray_bounds
+
+    cams = data.cams if cams is None else cams
+    uv = cams.pixel_grid(v, stride)
+    Hs, Ws = uv.shape[:2]
+    uv = uv.reshape(-1, 2)
+    view = torch.full((uv.shape[0],), v, dtype=torch.long, device=uv.device)
+    o, d = pixel_rays(cams, view, uv)
+    near, far, hit = ray_bounds(data, o, d)
+    out = render_image_rays(fields, o, d, near, far, hit, cfg.chunk, n_samples=cfg.n_samples,
+                            n_importance=cfg.n_importance, up_sample_steps=cfg.up_sample_steps, cos_ratio=1.0)
+    angle = torch.full((uv.shape[0],), float("nan"), device=uv.device)
+    sel = hit & (out["hair"] > 0.5)
+    if bool(sel.any()):
+        x, ok = sphere_trace(lambda p: fields.sdf(p)[0], o[sel], d[sel], near[sel], far[sel], cfg.sphere_trace_steps)
+        a = projected_angle(cams, view[sel], x, fields.beta_at(x))
+        angle[torch.nonzero(sel).flatten()[ok]] = a[ok]
+    n = out["normal"]
+    n = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-8)
+    res = {k: out[k].reshape(Hs, Ws, -1).squeeze(-1).cpu().numpy() for k in ("rgb", "hair", "bust", "person")}
+    res["normal"] = n.reshape(Hs, Ws, 3).cpu().numpy()
+    res["angle"] = angle.reshape(Hs, Ws).cpu().numpy()
+    return res
+
+
+def mask_iou(pred: np.ndarray, target: np.ndarray) -> float:
+    """IoU of pred > 0.5 and target > 0.5 (NaN when both are empty)."""
+    p, t = pred > 0.5, target > 0.5
+    union = np.logical_or(p, t).sum()
+    return float(np.logical_and(p, t).sum() / union) if union else float("nan")
+
+
+def validation(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_dir: Path | None,
+               views: list[int] | None = None) -> dict:
+    """Render the held-out views (training views when none are held out), write ``renders/NNN.png``
+    (top: input RGB, hair, bust, Gabor orientation; bottom: the same rendered, plus normals) when
+    ``out_dir`` is given, and return per-view and mean hair / bust IoU."""
+    from hairlib.io.images import write_image
+    from hairlib.preprocess.orientation import OrientationMap, orientation_preview
+
+    views = list(views if views is not None else (data.val or data.train[:2]))
+    s = cfg.render_stride
+    per: dict[str, dict[str, float]] = {}
+    for v in views:
+        r = render_view(fields, data, cfg, v, stride=s)
+        gt = {k: getattr(data, k)[v, ::s, ::s].cpu().numpy() for k in ("rgb", "hair", "bust", "person", "angle", "conf")}
+        per[data.names[v]] = {"hair_iou": mask_iou(r["hair"], gt["hair"]), "bust_iou": mask_iou(r["bust"], gt["bust"]),
+                              "person_iou": mask_iou(r["person"], gt["person"])}
+        if out_dir is None:
+            continue
+        grey = lambda m: np.repeat((np.clip(m, 0, 1) * 255).astype(np.uint8)[..., None], 3, -1)  # noqa: E731
+        g_or = orientation_preview(OrientationMap(gt["angle"], np.zeros_like(gt["angle"]), gt["conf"]), gt["hair"])
+        has = np.isfinite(r["angle"])
+        p_or = orientation_preview(OrientationMap(np.where(has, r["angle"], 0), np.zeros_like(r["angle"]),
+                                                  has.astype(np.float32)), has.astype(np.float32), conf_scale=1.0)
+        nrm = ((r["normal"] * 0.5 + 0.5) * 255 * (r["person"][..., None] > 0.5)).astype(np.uint8)
+        top = np.concatenate([(gt["rgb"] * 255).astype(np.uint8), grey(gt["hair"]), grey(gt["bust"]), g_or,
+                              np.zeros_like(nrm)], 1)
+        bot = np.concatenate([(np.clip(r["rgb"], 0, 1) * 255).astype(np.uint8), grey(r["hair"]), grey(r["bust"]),
+                              p_or, nrm], 1)
+        path = out_dir / "renders" / f"{data.names[v]}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_image(path, np.concatenate([top, bot], 0))
+    mean = lambda k: float(np.nanmean([p[k] for p in per.values()])) if per else float("nan")  # noqa: E731
+    return {"views": per, "hair_iou": mean("hair_iou"), "bust_iou": mean("bust_iou"), "person_iou": mean("person_iou"),
+            "on": "held-out views" if data.val else "training views (none held out)"}

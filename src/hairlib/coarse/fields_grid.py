@@ -1,0 +1,136 @@
+"""The ``grid`` backend: dense voxel grids in plain torch (DVGO / Voxurf style) for the CPU.
+
+f_hair and f_bust are (N, N, N) grids over the unit cube [-1, 1]^3 (unit frame), sampled
+trilinearly with ``grid_sample``; their normals come from central finite differences of the
+grid computed once per step (:meth:`GridFields.prepare`) and interpolated like the SDF (one
+4-channel lookup per field). Features and beta live in coarser grids; a small MLP gives the
+colour. Resolution grows coarse to fine (:meth:`GridFields.set_resolution`).
+
+Volumes are stored (C, Nx, Ny, Nz), axis i along x as in :mod:`hairlib.coarse.grids`.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import CoarseConfig
+from .fields_base import CoarseFields, FieldOutput, positional_encoding
+
+
+def _lookup(volume: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """volume (C, Nx, Ny, Nz) over [-1, 1]^3 at unit-frame points x (N, 3) -> (N, C), trilinear."""
+    g = x.flip(-1).reshape(1, -1, 1, 1, 3)  # grid_sample's last coordinate indexes the last axis (z)
+    out = F.grid_sample(volume[None], g, mode="bilinear", padding_mode="border", align_corners=True)
+    return out[0, :, :, 0, 0].T
+
+
+def _central_gradient(sdf: torch.Tensor) -> torch.Tensor:
+    """(Nx, Ny, Nz) grid over [-1, 1]^3 -> (3, Nx, Ny, Nz) central differences (one-sided at borders)."""
+    h = 2.0 / (sdf.shape[0] - 1)
+    grads = []
+    for axis in range(3):
+        g = torch.gradient(sdf, spacing=h, dim=axis)[0]
+        grads.append(g)
+    return torch.stack(grads, 0)
+
+
+def sphere_grid(res: int, radius: float, device=None) -> torch.Tensor:
+    """(res, res, res) SDF of a sphere of ``radius`` at the origin over [-1, 1]^3."""
+    a = torch.linspace(-1, 1, res, device=device)
+    X = torch.stack(torch.meshgrid(a, a, a, indexing="ij"), -1)
+    return X.norm(dim=-1) - radius
+
+
+class GridFields(CoarseFields):
+    """Dense-grid f_hair, f_bust, features and beta plus a small colour MLP."""
+
+    def __init__(self, cfg: CoarseConfig, res: int | None = None) -> None:
+        super().__init__(cfg.init_inv_s)
+        res = int(res or cfg.grid_res[0])
+        self.cfg = cfg
+        self.sdf_hair = nn.Parameter(sphere_grid(res, cfg.init_radius))
+        self.sdf_bust = nn.Parameter(sphere_grid(res, cfg.init_radius * 0.9))
+        m, f = cfg.feature_res, cfg.feature_dim
+        self.feat_hair = nn.Parameter(torch.zeros(f + 3, m, m, m))  # feature + beta
+        self.feat_bust = nn.Parameter(torch.zeros(f, m, m, m))
+        with torch.no_grad():
+            self.feat_hair[f:].normal_(0, 0.1)
+        d_in = 3 + 3 + 3 * 2 * cfg.pe_view + 3 + f
+        layers: list[nn.Module] = []
+        w = cfg.colour_hidden
+        for i in range(cfg.colour_layers):
+            layers += [nn.Linear(d_in if i == 0 else w, w), nn.ReLU()]
+        layers.append(nn.Linear(w if cfg.colour_layers else d_in, 3))
+        self.colour_net = nn.Sequential(*layers)
+        self._vol_hair: torch.Tensor | None = None
+        self._vol_bust: torch.Tensor | None = None
+
+    @property
+    def resolution(self) -> int:
+        return int(self.sdf_hair.shape[0])
+
+    @torch.no_grad()
+    def set_resolution(self, res: int) -> bool:
+        """Resample both SDF grids to ``res``^3 (trilinear); returns whether anything changed
+        (then the optimiser must be rebuilt: the parameters are new tensors)."""
+        if res == self.resolution:
+            return False
+        for name in ("sdf_hair", "sdf_bust"):
+            old = getattr(self, name)
+            new = F.interpolate(old[None, None], size=(res, res, res), mode="trilinear", align_corners=True)[0, 0]
+            setattr(self, name, nn.Parameter(new.contiguous()))
+        self._vol_hair = self._vol_bust = None
+        return True
+
+    def prepare(self) -> None:
+        self._vol_hair = torch.cat([self.sdf_hair[None], _central_gradient(self.sdf_hair)], 0)
+        self._vol_bust = torch.cat([self.sdf_bust[None], _central_gradient(self.sdf_bust)], 0)
+
+    def _vols(self) -> tuple[torch.Tensor, torch.Tensor]:
+        if self._vol_hair is None or self._vol_bust is None:
+            self.prepare()
+        return self._vol_hair, self._vol_bust  # type: ignore[return-value]
+
+    def forward(self, x: torch.Tensor, with_grad: bool = True) -> FieldOutput:
+        vh, vb = self._vols()
+        h, b = _lookup(vh, x), _lookup(vb, x)
+        fh, fb = _lookup(self.feat_hair, x), _lookup(self.feat_bust, x)
+        f = self.cfg.feature_dim
+        return FieldOutput(h[:, 0], b[:, 0], h[:, 1:], b[:, 1:], fh[:, :f], fb, torch.tanh(fh[:, f:]))
+
+    def sdf(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        vh, vb = self._vols()
+        return _lookup(vh[:1], x)[:, 0], _lookup(vb[:1], x)[:, 0]
+
+    def bust_sdf_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        b = _lookup(self._vols()[1], x)
+        return b[:, 0], b[:, 1:]
+
+    def beta_at(self, x: torch.Tensor) -> torch.Tensor:
+        f = self.cfg.feature_dim
+        return torch.tanh(_lookup(self.feat_hair[f:], x))
+
+    def colour(self, x, view, normal, feature):
+        n = normal / normal.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        inp = torch.cat([x, positional_encoding(view, self.cfg.pe_view), n, feature], -1)
+        return torch.sigmoid(self.colour_net(inp))
+
+    def regularisers(self) -> dict[str, torch.Tensor]:
+        """``tv``: mean squared change of the finite-difference normal between neighbouring voxels
+        (curvature smoothness of both SDF grids)."""
+        vh, vb = self._vols()
+        tv = 0.0
+        for v in (vh, vb):
+            g = v[1:]
+            tv = tv + sum(((g.narrow(a + 1, 1, g.shape[a + 1] - 1) - g.narrow(a + 1, 0, g.shape[a + 1] - 1)) ** 2).mean()
+                          for a in range(3))
+        return {"tv": tv}
+
+    def param_groups(self, lr: float, lr_grid: float) -> list[dict]:
+        grids = [self.sdf_hair, self.sdf_bust, self.feat_hair, self.feat_bust]
+        ids = {id(p) for p in grids}
+        rest = [p for p in self.parameters() if id(p) not in ids]
+        return [{"params": grids, "lr": lr_grid, "base_lr": lr_grid},
+                {"params": rest, "lr": lr * 10, "base_lr": lr * 10}]

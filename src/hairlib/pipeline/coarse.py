@@ -1,0 +1,98 @@
+"""Entry function of rule ``coarse`` (Stage I, issue #13): hair and bust SDFs, orientation field.
+
+Training keeps its checkpoints in ``results/{subject}/runs/coarse-<key>/`` (the key hashes the
+resolved config, the Stage I code and the input files), outside the rule's output folder, so a
+killed job resumes there; the finished folder ``results/{subject}/coarse/`` (written atomically)
+holds the contract's files and a copy of the final checkpoint.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from pathlib import Path
+
+from .common import atomic_output_dir, publish_file
+
+log = logging.getLogger("hairlib")
+
+
+def _run_key(cfg, inputs: list[Path]) -> str:
+    from ..prior.training import file_sha256
+    from ..provenance import package_hash
+    from ..stage_config import config_hash
+
+    h = hashlib.sha256(f"{config_hash(cfg)}|{package_hash('hairlib.coarse')}".encode())
+    for root in inputs:
+        files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
+        for p in files:
+            h.update(f"{p.relative_to(root) if root.is_dir() else p.name}:{file_sha256(p)}".encode())
+    return h.hexdigest()[:12]
+
+
+def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | Path, head_dir: str | Path,
+           out_dir: str | Path, cfg, *, run_root: str | Path | None = None, threads: int | None = None) -> Path:
+    """Rule ``coarse``: train Stage I (backend ``cfg.backend``: grid | mlp) or build the GT oracle.
+
+    Args:
+        scene_dir, masks_dir, orientation_dir, head_dir: results/{subject}/{scene,masks,orientation,head}.
+        out_dir: results/{subject}/coarse (replaced atomically when complete).
+        cfg: the resolved :class:`hairlib.coarse.config.CoarseConfig`.
+        run_root: where run folders live (default: ``out_dir``'s parent / "runs").
+        threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
+    Returns:
+        out_dir.
+    """
+    from ..coarse.config import CoarseConfig
+    from ..device import configure_torch
+    from ..provenance import run_info
+    from ..stage_config import config_hash, write_config
+
+    if not isinstance(cfg, CoarseConfig):
+        raise ValueError(f"coarse: expected a CoarseConfig, got {type(cfg).__name__}")
+    scene_dir, masks_dir, orientation_dir, head_dir, out_dir = map(
+        Path, (scene_dir, masks_dir, orientation_dir, head_dir, out_dir))
+    if cfg.backend == "oracle":
+        from ..coarse.oracle import build_oracle
+
+        with atomic_output_dir(out_dir) as tmp:
+            build_oracle(scene_dir, head_dir, tmp, cfg)
+            if not (tmp / "config.json").is_file():
+                write_config(cfg, tmp / "config.json")
+        return out_dir
+
+    from ..coarse.data import load_coarse_data
+    from ..coarse.export import export_fields, validation
+    from ..coarse.trainer import CoarseTrainer
+
+    device = configure_torch(cfg.device, threads)
+    key = _run_key(cfg, [scene_dir / "cameras.npz", masks_dir, orientation_dir, head_dir / "head.obj",
+                         head_dir / "transform.json"])
+    run_dir = Path(run_root) if run_root is not None else out_dir.parent / "runs"
+    run_dir = run_dir / f"coarse-{key}"
+    t0 = time.perf_counter()
+    data = load_coarse_data(scene_dir, masks_dir, orientation_dir, head_dir, cfg, device)
+    trainer = CoarseTrainer(data, cfg, run_dir, device)
+    summary = trainer.train()
+    t_train = time.perf_counter() - t0
+    with atomic_output_dir(out_dir) as tmp:
+        write_config(cfg, tmp / "config.json")
+        mesh_info = export_fields(trainer.fields, data, cfg, tmp)
+        val = validation(trainer.fields, data, cfg, tmp)
+        if trainer.ckpt.last_path is not None:
+            publish_file(trainer.ckpt.last_path, tmp / "checkpoints" / trainer.ckpt.last_path.name)
+        metrics = {
+            "backend": cfg.backend, "device": str(device), "config_hash": config_hash(cfg), "run_dir": str(run_dir),
+            "views": data.names, "train_views": [data.names[i] for i in data.train],
+            "val_views": [data.names[i] for i in data.val], "dropped_views": data.dropped,
+            "steps": summary["steps"], "train_seconds": round(t_train, 1),
+            "rays_per_step": cfg.rays_per_step, "final_losses": summary["curve"][-1] if summary["curve"] else {},
+            "curve": summary["curve"], "validation": val, "hair_iou": val["hair_iou"], "bust_iou": val["bust_iou"],
+            "inv_s": float(trainer.fields.inv_s()), **mesh_info, "run": run_info(),
+        }
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str) + "\n")
+    log.info("coarse: done in %.1f s: held-out hair IoU %.3f, bust IoU %.3f (%s) -> %s", time.perf_counter() - t0,
+             val["hair_iou"], val["bust_iou"], val["on"], out_dir)
+    return out_dir

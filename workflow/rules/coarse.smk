@@ -1,0 +1,32 @@
+# Stage I (issue #13): hair and bust SDFs with the orientation field, per subject
+# (backends grid | mlp | oracle; config key subjects[<id>].coarse, sizes from the profile).
+def coarse_config(wildcards):
+    """The resolved Stage I config of a subject as a plain dict (the profile's CoarseConfig, the
+    global device, then the overrides of config key subjects[<id>].coarse)."""
+    sid = wildcards.subject
+    overrides = {"device": config["device"], **dict(SUBJECTS[sid].get("coarse") or {})}
+    return stage_params("coarse", overrides, f"subjects[{sid}].coarse")
+
+
+rule coarse:
+    input:
+        scene="results/{subject}/scene",
+        masks="results/{subject}/masks",
+        orientation="results/{subject}/orientation",
+        head="results/{subject}/head",
+    output:
+        coarse=directory("results/{subject}/coarse"),
+    params:
+        config=coarse_config,
+        code=entry_hash("hairlib.pipeline.coarse:coarse"),
+    log:
+        "logs/coarse/{subject}.log",
+    benchmark:
+        "benchmarks/coarse/{subject}.tsv"
+    threads: min(2, workflow.cores)
+    resources:
+        mem_mb=6000,
+        runtime=30,
+        gpu=1,
+    script:
+        "../scripts/coarse.py"

@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
     import torch
 
     from hairlib.preprocess import masks as M
-    from hairlib.preprocess.config import SEGNET_PROFILES
+    from hairlib.preprocess.segnet_config import SEGNET_PROFILES
     from hairlib.preprocess.segnet import SegNet
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])

@@ -25,7 +25,7 @@ PROFILE_NAMES: tuple[str, ...] = ("test", "preview", "paper")
 STAGES: dict[str, str] = {
     "synthetic": "hairlib.synth.config",
     "video": "hairlib.preprocess.config:VIDEO_PROFILES",
-    "segnet": "hairlib.preprocess.config:SEGNET_PROFILES",
+    "segnet": "hairlib.preprocess.segnet_config:SEGNET_PROFILES",
     "strand_dataset": "hairlib.prior.config:DATASET_PROFILES",
     "strand_vae": "hairlib.prior.config:VAE_PROFILES",
     "hairstyle_textures": "hairlib.prior.config:TEXTURE_PROFILES",

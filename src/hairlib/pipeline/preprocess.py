@@ -91,9 +91,9 @@ def segnet(out_pt: str | Path, config: Any, *, device: Any = "auto", threads: in
     ``astronaut.md`` (the network on the real photo ``skimage.data.astronaut()``), ``segnet_train.json``.
 
     Args:
-        config: a :class:`hairlib.preprocess.config.SegNetConfig` or its dict.
+        config: a :class:`hairlib.preprocess.segnet_config.SegNetConfig` or its dict.
     """
-    from ..preprocess.config import SegNetConfig
+    from ..preprocess.segnet_config import SegNetConfig
     from ..preprocess.segnet import train_segnet
     from .common import resolve_config, training_run_dir
 

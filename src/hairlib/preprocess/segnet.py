@@ -34,7 +34,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from hairlib.preprocess.config import SEGNET_PROFILES, SegNetConfig
+from hairlib.preprocess.segnet_config import SEGNET_PROFILES, SegNetConfig
 from hairlib.preprocess.mask_common import overlay, postprocess_masks
 from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, composite_background,
                                          generate_seg_dataset, labels_from_coverage, load_seg_arrays,
@@ -43,7 +43,7 @@ from hairlib.preprocess.seg_data import (LABEL_BUST, LABEL_HAIR, SegDataConfig, 
 log = logging.getLogger("hairlib.masks")
 
 MEAN, STD = 0.5, 0.25
-# Profiles: hairlib.preprocess.config.SEGNET_PROFILES (SegNetConfig).
+# Profiles: hairlib.preprocess.segnet_config.SEGNET_PROFILES (SegNetConfig).
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -328,7 +328,7 @@ def train_segnet(out_dir: str | Path, *, config: SegNetConfig | None = None, pro
     Args:
         out_dir: run folder (data cache, checkpoints, curve, reports, segnet.pt, config.json).
         config: the resolved config (rule ``segnet``); None: the ``profile``'s
-            (:data:`hairlib.preprocess.config.SEGNET_PROFILES`).
+            (:data:`hairlib.preprocess.segnet_config.SEGNET_PROFILES`).
         device: config device string or a ``torch.device`` (``hairlib.device.resolve_device``).
         seed: replaces the config's ``seed`` (data, sampling and initialisation) when given.
         steps: replaces the config's step count when given.

@@ -83,7 +83,8 @@ def select_k_nearest(uv: torch.Tensor, z: torch.Tensor, faces: torch.Tensor, hei
         faces: (F, 3) int64 vertex indices.
         height, width: image size in pixels.
         k: faces kept per pixel.
-        blur_px2: squared blur radius in pixels^2 (0: only faces that contain the pixel centre).
+        blur_px2: squared blur radius in pixels^2 (0: only faces that contain the pixel centre,
+            edges included).
         perspective_correct, clip_barycentric: how the depth at the pixel is interpolated
             (clip defaults to ``blur_px2 > 0`` as in PyTorch3D).
         depth_limit: optional (H * W,) depths; candidates at or beyond it are dropped (an opaque
@@ -172,8 +173,8 @@ def select_k_nearest(uv: torch.Tensor, z: torch.Tensor, faces: torch.Tensor, hei
         if blur_px2 > 0:
             near = point_triangle_dist2(px, py, vx, vy) < blur_px2
             sel &= inside | near
-        else:
-            sel &= inside
+        else:  # hard: a centre on an edge counts (closed triangles), so shared edges leave no crack
+            sel &= (b[0] >= 0) & (b[1] >= 0) & (b[2] >= 0)
         zp, _ = interpolate_depth(b, vz, perspective_correct, clip_barycentric)
         sel &= zp > 0
         if depth_limit is not None:

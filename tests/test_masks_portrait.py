@@ -158,3 +158,48 @@ def test_portrait_config_from_dict_names_bad_keys():
         _config_from_dict({"refine": {"iters": 2}})
     with pytest.raises(ValueError, match="person_source"):
         PortraitConfig(person_source="mask").validate()
+
+
+def test_hair_coloured_collar_apart_from_the_crown_is_dropped():
+    img, hair_true, person = fake_portrait(3)
+    yy, xx = np.mgrid[0:H, 0:W]
+    collar = person & (yy > CY + FB + 8) & (yy < CY + FB + 16) & (np.abs(xx - CX) < 30)
+    img[collar] = (90, 60, 35)  # the hair's colour, and the network calls it hair
+    pts, con = fake_mesh()
+    geo = face_geometry(pts, con)
+    core, forehead = face_regions((H, W), pts, con, geo)
+    reg = head_region((H, W), geo, None, RefineConfig())
+    net = np.where(collar | hair_true, 0.9, 0.1).astype(np.float32)
+    kept, info = refine_hair(img, person, net, core, forehead, reg, geo, RefineConfig())
+    loose, _ = refine_hair(img, person, net, core, forehead, reg, geo, RefineConfig(keep_connected=False))
+    assert (loose > 0.5)[collar].mean() > 0.8  # the colour model alone takes the collar for hair
+    assert (kept > 0.5)[collar].mean() < 0.05 and info["dropped_components_px"] > 0
+    assert _iou(kept > 0.5, hair_true) > 0.85
+
+
+def _mp_venv():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / ".venv-mediapipe"
+    return root if (root / "bin" / "python").is_file() else None
+
+
+@pytest.mark.skipif(_mp_venv() is None, reason="needs .venv-mediapipe (make mediapipe-venv)")
+def test_worker_portrait_mode_on_a_photo_and_a_blank_image(tmp_path):
+    import skimage.data
+
+    from hairlib.io.images import write_image
+    from hairlib.preprocess.masks_portrait import run_portrait_worker
+
+    write_image(tmp_path / "a.png", skimage.data.astronaut())
+    write_image(tmp_path / "b.png", np.full((120, 100, 3), 128, np.uint8))
+    cues, version = run_portrait_worker([tmp_path / "a.png", tmp_path / "b.png"], venv=_mp_venv())
+    assert version == "0.10.21"
+    a, b = cues
+    assert a.points is not None and a.points.shape == (478, 3) and a.selfie.shape == (512, 512)
+    geo = face_geometry(a.points, a.contours)
+    assert 150 < geo.center[0] < 300 and 60 < geo.center[1] < 200  # her face, by eye x 180-270, y 75-185
+    assert a.pose is not None and a.pose_seg is not None and a.pose_seg.shape == (512, 512)
+    assert b.points is None and b.selfie.shape == (120, 100)
+    with pytest.raises(ValueError, match="missing.png"):
+        run_portrait_worker([tmp_path / "missing.png"], venv=_mp_venv())

@@ -41,8 +41,10 @@ log = logging.getLogger("hairlib.masks")
 class PortraitConfig:
     """Settings of the portrait backend."""
 
-    person_source: Literal["selfie", "pose", "max"] = "max"
-    """Person probability: MediaPipe's selfie segmentation, the pose model's, or their maximum."""
+    person_source: Literal["selfie", "pose", "max"] = "pose"
+    """Person probability: MediaPipe's selfie segmentation, the pose model's, or their maximum
+    (pose: on the astronaut photo the selfie model also takes the held helmet for person,
+    benchmarks/reports/masks/astronaut_portrait.md)."""
     min_detection_confidence: float = 0.5
     """Face-mesh detection threshold."""
     refine: RefineConfig = field(default_factory=RefineConfig)

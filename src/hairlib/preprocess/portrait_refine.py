@@ -18,7 +18,8 @@ points (shoulders 11 and 12), and the learned network's hair probability.
   hair* = the network's hair probability > 0.5 elsewhere in the head region, outside the face
   core; *probable non-hair* = the rest of the head region in the person, and the forehead;
   *sure non-hair* = outside the person or the region, and the face core. The cut is then
-  smoothed by a guided filter (cv2.ximgproc) on the image, giving a soft hair map.
+  smoothed by a guided filter (cv2.ximgproc) on the image, giving a soft hair map; only the
+  cut's pieces connected to the crown seeds are kept (``keep_connected``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,12 @@ class RefineConfig:
     """Sure-hair seeds keep this distance (pixels) from the person's silhouette."""
     grabcut_iters: int = 5
     """GrabCut iterations (0 = no colour refinement: the seeds' probable-hair label)."""
+    net_seed: float = 0.5
+    """Network hair probability above which a pixel seeds *probable hair*."""
+    keep_connected: bool = True
+    """Keep only the cut's hair components that touch the sure-hair (crown) seeds: hair hangs
+    from the scalp, while dark collars, eyebrows or backdrop pieces the colour model takes for
+    hair lie apart from it (all components are kept when there are no crown seeds)."""
     guided_radius: int = 4
     """Guided-filter radius in pixels (0 = binary cut)."""
     guided_eps: float = 1e-3
@@ -176,7 +183,7 @@ def refine_hair(image: np.ndarray, person: np.ndarray, hair_prob: np.ndarray, fa
     inner = cv2.erode(person.astype(np.uint8), np.ones((2 * cfg.seed_erode_px + 1,) * 2, np.uint8)).astype(bool)
     crown_line = geo.top - cfg.crown_margin * geo.height
     sure = allowed & inner & (rows < crown_line) & ~forehead
-    probable = allowed & (hair_prob > 0.5) & ~sure & ~forehead
+    probable = allowed & (hair_prob > cfg.net_seed) & ~sure & ~forehead
     gc = np.full((h, w), cv2.GC_BGD, np.uint8)
     gc[allowed] = cv2.GC_PR_BGD
     gc[forehead & allowed] = cv2.GC_PR_BGD
@@ -199,6 +206,13 @@ def refine_hair(image: np.ndarray, person: np.ndarray, hair_prob: np.ndarray, fa
     else:
         info["colour_model"] = "none (too few seeds)" if cfg.grabcut_iters > 0 else "none"
     cut = ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)) & allowed
+    if cfg.keep_connected and sure.any():
+        n, lab = cv2.connectedComponents(cut.astype(np.uint8), connectivity=8)
+        keep = np.zeros(n, bool)
+        keep[np.unique(lab[sure & cut])] = True
+        keep[0] = False
+        info["dropped_components_px"] = int((cut & ~keep[lab]).sum())
+        cut = keep[lab]
     soft = cut.astype(np.float32)
     if cfg.guided_radius > 0 and cut.any():
         guide = image.astype(np.float32) / 255.0

@@ -44,7 +44,7 @@ def load_fitted_head(head_dir: str | Path) -> tuple[HeadModel, np.ndarray]:
     fit = json.loads((head_dir / "fit.json").read_text()) if (head_dir / "fit.json").is_file() else {}
     name = str(fit.get("model", ""))
     if name and name != model.name and Path(name).is_file():
-        from hairlib.head.model import load_head_model
+        from hairlib.head.loading import load_head_model
 
         model = load_head_model(name)
     verts = np.asarray(read_mesh(head_dir / "head.obj").vertices, np.float64)

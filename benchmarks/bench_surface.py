@@ -1,0 +1,82 @@
+"""The visible-surface rule on the GT oracle's grids: surface recall / precision (issue #13) and timings.
+
+    .venv/bin/hairlib synth /tmp/s1 --style straight --length medium --views 16 --size 256 --seed 1
+    .venv/bin/hairlib landmarks /tmp/s1 /tmp/s1_lmk --backend synthetic
+    .venv/bin/hairlib fit-head /tmp/s1 /tmp/s1_lmk /tmp/s1_head --device cpu
+    .venv/bin/python benchmarks/bench_surface.py --scene /tmp/s1 --head /tmp/s1_head \
+        --json benchmarks/reports/surface_oracle.json
+
+Stage I is replaced by ``hairlib.coarse.oracle`` (f_hair = distance to the GT strands minus 4 mm,
+f_bust = signed distance to the GT bust; preview profile, 128 samples on the long side), so the
+figures isolate the surface rule: marching cubes, per-vertex visibility from the 16 training views
+plus 3 top cameras, the > 2 views rule, the remesh to 10k vertices, 60k samples and the scalp cut
+(``hairlib.surface``, preview profile). Then every figure of ``hairlib.coarse.evaluate`` is computed
+on the result, surface recall (share of the GT strand points visible in some view within 5 mm of S)
+and precision (share of S's samples within 5 mm of a GT strand point) among them; the orientation
+figures use the oracle's beta and Gabor maps computed here (``hairlib.preprocess.orientation``,
+masked by the scene's GT hair masks). Held-out views for the IoU: none (the oracle trains on no
+view), so the IoU is over all views. Wall and CPU seconds per step; the machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import machine_info, write_json  # noqa: E402
+
+
+def timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, round(time.perf_counter() - w, 2), round(time.process_time() - c, 2)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    import torch
+
+    from hairlib.coarse.evaluate import evaluate_coarse_details
+    from hairlib.coarse.oracle import PROFILES as ORACLE_PROFILES, build_oracle
+    from hairlib.preprocess.orientation import compute_orientation_dir
+    from hairlib.surface.config import PROFILES
+    from hairlib.surface.extract import extract_surface
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", type=Path, required=True, help="synthetic scene folder (hairlib synth)")
+    ap.add_argument("--head", type=Path, required=True, help="its head fit folder (hairlib fit-head)")
+    ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
+    ap.add_argument("--work", type=Path, default=None, help="keep the coarse/surface/orientation folders here")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    work = args.work or Path(tempfile.mkdtemp(prefix="bench_surface_"))
+    work.mkdir(parents=True, exist_ok=True)
+    coarse, surface, orient = work / "coarse", work / "surface", work / "orientation"
+    res: dict = {"scene": str(args.scene), "profile": args.profile, "steps": {}}
+    _, w, c = timed(lambda: build_oracle(args.scene, args.head, coarse, ORACLE_PROFILES[args.profile]))
+    res["steps"]["oracle_grids"] = {"wall_s": w, "cpu_s": c}
+    surface.mkdir(exist_ok=True)
+    m, w, c = timed(lambda: extract_surface(coarse, args.scene, args.head, surface, PROFILES[args.profile]))
+    res["steps"]["visible_surface"] = {"wall_s": w, "cpu_s": c}
+    res["surface"] = m
+    if not orient.is_dir():
+        _, w, c = timed(lambda: compute_orientation_dir(args.scene, orient, masks_dir=args.scene / "masks"))
+        res["steps"]["gabor_maps"] = {"wall_s": w, "cpu_s": c}
+    (metrics, details), w, c = timed(lambda: evaluate_coarse_details(coarse, surface, args.scene, orient,
+                                                                     subject=args.scene.name))
+    res["steps"]["coarse_metrics"] = {"wall_s": w, "cpu_s": c}
+    res["metrics"] = metrics
+    res["metrics_details"] = details
+    res["targets"] = {"surface_recall": ">= 0.95", "surface_precision": ">= 0.90"}
+    res["machine"] = machine_info()
+    print(json.dumps({k: res[k] for k in ("metrics", "steps")}, indent=2, default=str))
+    return write_json(args.json, res)
+
+
+if __name__ == "__main__":
+    main()

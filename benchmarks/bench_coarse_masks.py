@@ -6,7 +6,8 @@ on them, and compare the hair masks it renders with the truth.
 
 Needs a preprocessed synthetic subject (``make run`` leaves ``results/<id>/{scene,masks,
 orientation,head}``; its ``masks`` come from the ``provided`` backend, i.e. the rendered truth)
-and Stage I's entry function ``hairlib.pipeline.coarse.coarse`` (issue #13). Steps:
+and Stage I's entry function ``hairlib.pipeline.coarse.coarse`` (issue #13); or ``--analytic``:
+the two-sphere subject the Stage I tests use, written to a temporary folder. Steps:
 
 1. ``hairlib.preprocess.mask_corrupt.corrupt_masks_dir``: every view's hair mask corrupted to an
    IoU near ``--target-iou`` (erode/dilate, false blobs, holes), one view losing half its hair;
@@ -58,22 +59,43 @@ def main(argv: list[str] | None = None) -> dict:
     from hairlib.profiles import stage_config
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--subject-dir", type=Path, required=True, help="results/<synthetic subject>")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--subject-dir", type=Path, help="results/<synthetic subject> (scene, masks, orientation, head)")
+    src.add_argument("--analytic", type=int, nargs=2, metavar=("VIEWS", "SIZE"),
+                     help="instead: the analytic two-sphere subject of tests/_coarse_scene.py (hair sphere over a "
+                          "head sphere, exact masks and orientations) with VIEWS ring views of SIZE px")
+    ap.add_argument("--iterations", type=int, default=None, help="Stage I iterations override")
+    ap.add_argument("--holdout", type=int, nargs="*", default=None, help="Stage I held-out view indices override")
     ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
     ap.add_argument("--backend", default=None, help="Stage I backend override (grid | mlp)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--target-iou", type=float, default=0.7)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--clean-reference", action="store_true",
+                    help="also train Stage I on the true masks (its own error at this budget, for comparison)")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "masks")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     coarse = _stage_one()
-    sd = args.subject_dir
+    tmp_subject = None
+    if args.analytic:
+        sys.path.insert(0, str(ROOT.parent / "tests"))
+        import _coarse_scene as cs  # noqa: E402
+
+        tmp_subject = tempfile.TemporaryDirectory(prefix="bench_coarse_masks_subject_")
+        sd = cs.write_subject(Path(tmp_subject.name) / "analytic_spheres", n_views=args.analytic[0],
+                              size=args.analytic[1])
+    else:
+        sd = args.subject_dir
     for sub in ("scene", "masks", "orientation", "head"):
         if not (sd / sub).is_dir():
             raise SystemExit(f"{sd / sub}: missing (run the workflow's preprocessing for this synthetic subject first)")
     scene = load_scene(sd / "scene")
     overrides = {"backend": args.backend} if args.backend else {}
+    if args.iterations is not None:
+        overrides["iterations"] = args.iterations
+    if args.holdout is not None:
+        overrides["holdout"] = list(args.holdout)
     cfg = stage_config("coarse", args.profile, overrides, "bench_coarse_masks")
     truth = sd / "masks"
     res: dict = {"subject": sd.name, "profile": args.profile, "seed": args.seed, "target_iou": args.target_iou}
@@ -87,6 +109,10 @@ def main(argv: list[str] | None = None) -> dict:
         metrics = json.loads((Path(out) / "metrics.json").read_text())
         hair_mesh, bust_mesh = read_mesh(Path(out) / "hair.ply"), read_mesh(Path(out) / "bust.ply")
         names = list(scene.names)
+        if args.clean_reference:
+            ref = coarse(sd / "scene", truth, sd / "orientation", sd / "head", Path(td) / "coarse_clean", cfg,
+                         run_root=Path(td) / "runs_clean")
+            ref_meshes = (read_mesh(Path(ref) / "hair.ply"), read_mesh(Path(ref) / "bust.ply"))
         for split in ("val_views", "train_views"):
             views = [v for v in metrics[split]]
             if not views:
@@ -100,12 +126,21 @@ def main(argv: list[str] | None = None) -> dict:
             for v, cam, mh, mb in zip(views, cams, gt_h, gt_b):
                 per_view[v] = {"rendered_hair_iou": mask_ious(hair_mesh, bust_mesh, [cam], [mh], [mb])[0],
                                "corrupted_input_iou": rep["views"][v]["iou"], "corruption": rep["views"][v]["kind"]}
+                if args.clean_reference:
+                    per_view[v]["clean_reference_iou"] = mask_ious(*ref_meshes, [cam], [mh], [mb])[0]
             res[split] = {"views": per_view, "rendered_hair_iou_pooled": h_iou, "rendered_bust_iou_pooled": b_iou,
                           "rendered_hair_iou_mean": float(np.mean([p["rendered_hair_iou"] for p in per_view.values()])),
                           "corrupted_input_iou_mean": float(np.mean([p["corrupted_input_iou"] for p in per_view.values()]))}
         res["corruption"] = {k: rep[k] for k in ("dropped_views", "mean_iou_corrupted", "mean_iou_all")}
         res["stage1_metrics"] = {k: metrics.get(k) for k in ("backend", "steps", "train_seconds", "hair_iou", "bust_iou")}
+        for split in ("val_views", "train_views"):
+            if args.clean_reference and split in res:
+                res[split]["clean_reference_iou_mean"] = float(np.mean(
+                    [p["clean_reference_iou"] for p in res[split]["views"].values()]))
     res["machine"] = machine_info(torch=torch.__version__)
+    res["config_overrides"] = overrides
+    if tmp_subject is not None:
+        tmp_subject.cleanup()
     name = f"coarse_masks_{sd.name}"
     write_json(args.out / f"{name}.json", res)
     (args.out / f"{name}.md").write_text(_markdown(res, argv))
@@ -116,24 +151,26 @@ def _markdown(r: dict, argv) -> str:
     lines = [f"# Stage I under corrupted hair masks: subject `{r['subject']}`", "",
              f"Command: `.venv/bin/python benchmarks/bench_coarse_masks.py {' '.join(argv or sys.argv[1:])}`; "
              f"Stage I profile `{r['profile']}` ({r['stage1_metrics']['backend']}, {r['stage1_metrics']['steps']} steps, "
-             f"{r['stage1_wall_s']:.0f} s wall; machine {r['machine'].get('cpu_count')} CPUs, load "
+             f"{r['stage1_wall_s']:.0f} s wall; machine {r['machine'].get('cpus')} CPUs, load "
              f"{r['machine'].get('load_avg_1min', float('nan')):.1f}).", "",
              f"Corruption: per-view target IoU {r['target_iou']}, mean over corrupted views "
              f"{r['corruption']['mean_iou_corrupted']:.3f}, over all views {r['corruption']['mean_iou_all']:.3f}; "
              f"view(s) {r['corruption']['dropped_views']} lost half the hair.", "",
              "| views | corrupted input hair IoU (mean) | Stage I rendered hair IoU vs truth (mean) | pooled | "
-             "repaired? |", "|---|---|---|---|---|"]
+             "repaired? | Stage I on the true masks (mean) |", "|---|---|---|---|---|---|"]
+    na = lambda d, k: f"{d[k]:.3f}" if k in d else "not run"  # noqa: E731
     for split, label in (("val_views", "held-out"), ("train_views", "training")):
         if split in r:
             s = r[split]
             ok = "yes" if s["rendered_hair_iou_mean"] > s["corrupted_input_iou_mean"] else "NO"
             lines.append(f"| {label} ({len(s['views'])}) | {s['corrupted_input_iou_mean']:.3f} | "
-                         f"{s['rendered_hair_iou_mean']:.3f} | {s['rendered_hair_iou_pooled']:.3f} | {ok} |")
-    lines += ["", "| view | split | corruption | input IoU | rendered IoU |", "|---|---|---|---|---|"]
+                         f"{s['rendered_hair_iou_mean']:.3f} | {s['rendered_hair_iou_pooled']:.3f} | {ok} | "
+                         f"{na(s, 'clean_reference_iou_mean')} |")
+    lines += ["", "| view | split | corruption | input IoU | rendered IoU | on true masks |", "|---|---|---|---|---|---|"]
     for split in ("val_views", "train_views"):
         for v, p in (r.get(split) or {}).get("views", {}).items():
             lines.append(f"| {v} | {split[:-6]} | {p['corruption']} | {p['corrupted_input_iou']:.3f} | "
-                         f"{p['rendered_hair_iou']:.3f} |")
+                         f"{p['rendered_hair_iou']:.3f} | {na(p, 'clean_reference_iou')} |")
     return "\n".join(lines) + "\n"
 
 

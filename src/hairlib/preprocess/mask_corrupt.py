@@ -5,7 +5,8 @@ hair masks and check that fusing the views repairs them. Per view, one seeded re
 once, then scaled by a *strength* s in [0, 1] found by bisection so that the view's IoU with
 the truth lands near ``target_iou``):
 
-* boundary error: erode or dilate (sign drawn per view) by up to ``max_band_px`` * s pixels;
+* boundary error: erode or dilate (sign drawn per view) by s times ``max_band_px`` pixels (at
+  most a fifth of the square root of the mask's area), a continuous radius (distance transform);
 * false blobs: ``num_blobs`` ellipses within ``blob_reach`` mask widths of the hair's bounding
   box (mostly off the hair: background or face called hair), radii scaled by s;
 * missed blobs: ``num_holes`` ellipses cut out of the hair, radii scaled by s.
@@ -100,12 +101,19 @@ def _draw_recipe(mask: np.ndarray, rng: np.random.Generator, cfg: CorruptConfig)
                    holes=ellipses(cfg.num_holes, True))
 
 
-def _apply(mask: np.ndarray, rec: _Recipe, s: float, cfg: CorruptConfig) -> np.ndarray:
-    out = mask.astype(np.uint8)
-    r = int(round(s * cfg.max_band_px))
-    if r > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        out = cv2.dilate(out, k) if rec.sign > 0 else cv2.erode(out, k)
+def _distances(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Euclidean distance (pixels) of each pixel to the mask (0 inside) and to the background (0 outside)."""
+    m = mask.astype(np.uint8)
+    return cv2.distanceTransform(1 - m, cv2.DIST_L2, 5), cv2.distanceTransform(m, cv2.DIST_L2, 5)
+
+
+def _apply(mask: np.ndarray, rec: _Recipe, s: float, cfg: CorruptConfig, dist=None) -> np.ndarray:
+    to_mask, to_bg = dist if dist is not None else _distances(mask)
+    r = s * min(cfg.max_band_px, 0.2 * math.sqrt(float(mask.sum())))  # a band no wider than a fifth of the mask
+    if rec.sign > 0:
+        out = (to_mask <= r).astype(np.uint8)
+    else:
+        out = (to_bg > r).astype(np.uint8)
     for ells, val in ((rec.blobs, 1), (rec.holes, 0)):
         for cx, cy, rx, ry, ang in ells:
             ax = (max(1, int(round(s * rx))), max(1, int(round(s * ry))))
@@ -126,10 +134,11 @@ def corrupt_mask(mask: np.ndarray, rng: np.random.Generator, cfg: CorruptConfig 
     if not m.any():
         return m.copy(), {"kind": "none (empty mask)", "strength": 0.0, "iou": 1.0}
     rec = _draw_recipe(m, rng, cfg)
+    dist = _distances(m)
     lo, hi, best = 0.0, 1.0, (math.inf, 0.0, m.copy())
     for _ in range(20):
         mid = 0.5 * (lo + hi)
-        c = _apply(m, rec, mid, cfg)
+        c = _apply(m, rec, mid, cfg, dist)
         v = iou(c, m)
         if abs(v - cfg.target_iou) < best[0]:
             best = (abs(v - cfg.target_iou), mid, c)
@@ -139,9 +148,9 @@ def corrupt_mask(mask: np.ndarray, rng: np.random.Generator, cfg: CorruptConfig 
             hi = mid
     if best[0] > 0.1:  # strength 1 is not enough: grow the recipe until the target is passed
         s = 1.0
-        while s < 16.0 and iou(_apply(m, rec, s, cfg), m) > cfg.target_iou:
+        while s < 16.0 and iou(_apply(m, rec, s, cfg, dist), m) > cfg.target_iou:
             s *= 1.5
-        c = _apply(m, rec, s, cfg)
+        c = _apply(m, rec, s, cfg, dist)
         best = (abs(iou(c, m) - cfg.target_iou), s, c)
     return best[2], {"kind": "dilate" if rec.sign > 0 else "erode", "strength": float(best[1]),
                      "iou": iou(best[2], m)}

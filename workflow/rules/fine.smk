@@ -12,9 +12,8 @@ rule fine:
         scene="results/{subject}/scene",
         head="results/{subject}/head",
         masks="results/{subject}/masks",
-        hair_sdf="results/{subject}/coarse/hair_sdf.npz",
-        bust_sdf="results/{subject}/coarse/bust_sdf.npz",
-        surface="results/{subject}/surface/points.npz",
+        coarse="results/{subject}/coarse",
+        surface="results/{subject}/surface",
         vae="results/prior/strand_vae.pt",
         diffusion="results/prior/diffusion.pt",
     output:

@@ -6,7 +6,7 @@ from hairlib.profiles import stage_config
 setup_logging(snakemake.log[0])
 sub = snakemake.wildcards.subject
 cfg = stage_config("fine", snakemake.params.profile, dict(snakemake.params.overrides), key=f"subjects[{sub}].fine")
-fine(snakemake.input.scene, snakemake.input.hair_sdf.rsplit("/", 1)[0], snakemake.input.surface.rsplit("/", 1)[0],
+fine(snakemake.input.scene, snakemake.input.coarse, snakemake.input.surface,
      snakemake.input.head, snakemake.input.vae, snakemake.input.diffusion,
      snakemake.output.strands.rsplit("/", 1)[0], method=snakemake.wildcards.method, cfg=cfg,
      profile=snakemake.params.profile, device=snakemake.params.device, masks_dir=snakemake.input.masks)

@@ -83,8 +83,10 @@ class FineConfig:
     """first iteration with L_prior."""
     render_start: int = 0
     """first iteration with L_render."""
-    render_resolution: int = 256
+    render_resolution: int = 128
     """longest image side of the render loss, pixels (512 in the paper)."""
+    render_strands: int = 600
+    """of the N strands of an iteration, how many are rendered (all 1900 in the paper)."""
     strand_width: float = 0.001
     """hair-quad width, metres (the official quads: +-0.0005 scene units)."""
     export_strands: int = 65_536
@@ -105,7 +107,7 @@ class FineConfig:
             raise ValueError(f"config key 'fine.unet_levels': 2^{self.unet_levels} must divide unet_input_resolution "
                              f"{self.unet_input_resolution}")
         for k in ("iterations", "strands_per_iter", "num_roots", "chamfer_points", "prior_samples",
-                  "checkpoint_every", "log_every", "export_strands", "render_resolution"):
+                  "checkpoint_every", "log_every", "export_strands", "render_resolution", "render_strands"):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key 'fine.{k}': {getattr(self, k)} must be >= 1")
         if self.strands_per_iter > self.num_roots:
@@ -115,11 +117,11 @@ class FineConfig:
 PROFILES = {
     "test": FineConfig(texture_resolution=64, unet_width=8, unet_levels=2, unet_input_resolution=32,
                        num_roots=4000, strands_per_iter=200, iterations=30, milestones=(12, 18, 24),
-                       chamfer_points=1000, prior_samples=2, render_resolution=64, export_strands=1000,
+                       chamfer_points=1000, prior_samples=2, render_resolution=48, render_strands=100, export_strands=1000,
                        checkpoint_every=10, log_every=5),
     "preview": FineConfig(),
     "paper": FineConfig(unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
-                        milestones=(40_000, 60_000, 80_000), render_resolution=512, checkpoint_every=5000,
+                        milestones=(40_000, 60_000, 80_000), render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }
 

@@ -25,7 +25,7 @@ from hairlib.stage_config import config_dict
 from .config import FineConfig, uses_render
 from .decode import ScalpRoots, StrandDecoder, even_root_indices
 from .losses import SurfaceIndex, loss_chamfer, loss_orient, loss_prior, loss_vol
-from .texture import TextureUNet
+from .texture import TextureUNet, sample_texture
 
 log = logging.getLogger("hairlib")
 
@@ -105,12 +105,8 @@ def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: 
     if uses_render(cfg) and step >= cfg.render_start:
         if inputs.render_loss is None:
             raise ValueError("fine: a render loss is on but no render_loss was given")
-        r_idx = idx
-        z_app = decoder.roots.subset(r_idx)
-        from .texture import sample_texture
-
-        za = sample_texture(Za, z_app.uv.to(Za.dtype))
-        rt = inputs.render_loss(step, strands, za)
+        z_app = sample_texture(Za, inputs.roots.subset(idx).uv.to(Za.dtype))
+        rt = inputs.render_loss(step, strands, z_app)
         for k in ("silhouette", "rgb"):
             if getattr(L, k):
                 terms[k] = rt[k]

@@ -11,7 +11,7 @@ GPUS ?= $(shell $(VENV)/bin/python -c "import hairlib.device as d; print(max(1, 
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test venv lint bench clean mediapipe-venv
+.PHONY: run test venv lint bench clean mediapipe-venv bpy-venv slurm-up slurm-down
 
 venv: $(STAMP)
 
@@ -36,9 +36,27 @@ $(MP_VENV)/.installed:
 
 mediapipe-venv: $(MP_VENV)/.installed
 
+# bpy 4.5 (Blender as a Python module, Python 3.11) writes the Alembic groom export (config key
+# export.formats: abc) and reads every export back in tests/test_export.py; its own venv, made only
+# when the config asks for abc (or by hand: make bpy-venv).
+BPY_VENV ?= .venv-bpy
+$(BPY_VENV)/.installed:
+	$(PYTHON) -m venv $(BPY_VENV)
+	$(BPY_VENV)/bin/python -m pip install --quiet bpy==4.5.15
+	touch $@
+
+bpy-venv: $(BPY_VENV)/.installed
+
+# a one-node SLURM cluster on this machine (Debian slurm-wlm + munge; as root) for the slurm profile
+slurm-up:
+	$(BIN)/python -m hairlib.pipeline.slurm up
+slurm-down:
+	$(BIN)/python -m hairlib.pipeline.slurm down
+
 run: $(STAMP)
 	@if $(BIN)/python -c "import os, sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); mb = lambda s: (s.get('masks') or {}).get('backend', 'auto'); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') or mb(s) == 'portrait' or (mb(s) == 'auto' and s.get('kind') != 'synthetic' and not s.get('synthetic_video') and not (s.get('kind') == 'multiview' and os.path.isdir(os.path.join(s.get('path', ''), 'masks', 'hair')))) for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
-	$(BIN)/snakemake --cores $(CORES) --resources gpu=$(GPUS) --configfile config.yaml $(PROFILE_ARGS)
+	@if $(BIN)/python -c "import sys, yaml; c = yaml.safe_load(open('config.yaml')); sys.exit(0 if 'abc' in ((c.get('export') or {}).get('formats') or []) else 1)"; then $(MAKE) bpy-venv; fi
+	$(BIN)/python -m hairlib.pipeline.batch $(BIN)/snakemake --keep-going --cores $(CORES) --resources gpu=$(GPUS) --configfile config.yaml $(PROFILE_ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc

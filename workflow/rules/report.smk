@@ -4,6 +4,7 @@
 #   H3DS_OUTPUTS    results/tables/h3ds.* (needs rule coarse and h3ds subjects)
 #   RUNTIME_OUTPUTS results/tables/runtime.* + plot (reads results/benchmarks/{rule}/{job}.tsv)
 #   REPORT_OUTPUTS  every figure and table page marked for `snakemake --report results/report.html`
+#   EXPORT_OUTPUTS  results/{subject}/export/fine/: clean strands in config export.formats (abc via bpy)
 # The lead adds these to `rule all`; `snakemake --report` then includes every item of the run.
 
 REPORT_DIR = "results/report"
@@ -279,6 +280,41 @@ rule runtime_table:
         "../scripts/report_tables.py"
 
 
+REPORT_FINE_METHODS = [m for m in ("fine",) if has_rule("fine") and m in FINE_METHODS]
+
+
+# ------------------------------------------------------------------ exports a user opens
+EXPORT = config.get("export") or {}
+
+
+rule export_strands:
+    input:
+        strands="results/{subject}/fine/{method}/strands.hair",
+        bust_sdf="results/{subject}/coarse/bust_sdf.npz",
+        head="results/{subject}/head",
+    output:
+        export=directory("results/{subject}/export/{method}"),
+    params:
+        formats=list(EXPORT.get("formats", ["hair", "ply", "usdc"])),
+        tolerance_mm=float(EXPORT.get("trim_tolerance_mm", 1.0)),
+        bpy_venv=EXPORT.get("bpy_venv", ".venv-bpy"),
+        code=entry_hash("hairlib.pipeline.export:export_strands"),
+    log:
+        "logs/export_strands/{subject}_{method}.log",
+    benchmark:
+        "results/benchmarks/export_strands/{subject}_{method}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/export_strands.py"
+
+
+EXPORT_OUTPUTS = (expand("results/{subject}/export/{method}", subject=SUBJECT_IDS, method=REPORT_FINE_METHODS)
+                  if has_rule("coarse") else [])
+
+
 def report_items(subjects=None, prior=True):
     """The report's items for these subjects (default all): figures of every stage that has a rule."""
     subjects = SUBJECT_IDS if subjects is None else list(subjects)
@@ -292,9 +328,9 @@ def report_items(subjects=None, prior=True):
         if has_rule("coarse"):
             items.append(f"{REPORT_DIR}/{sid}/coarse.png")
         methods = list(EVAL_METHODS) if sid in EVAL_SUBJECTS else []
-        if has_rule("fine"):
-            methods += [m for m in FINE_METHODS if m not in methods]
-            items += [f"{REPORT_DIR}/{sid}/curves_{m}.png" for m in FINE_METHODS]
+        if has_rule("fine"):  # the full method; the ablation's variants are in its table
+            methods += [m for m in REPORT_FINE_METHODS if m not in methods]
+            items += [f"{REPORT_DIR}/{sid}/curves_{m}.png" for m in REPORT_FINE_METHODS]
         items += [f"{REPORT_DIR}/{sid}/strands_{m}.png" for m in methods]
     if prior and has_rule("diffusion_prior"):
         items.append(f"{REPORT_DIR}/prior_curves.png")

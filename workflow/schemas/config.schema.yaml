@@ -342,6 +342,51 @@ properties:
       (it pins numpy < 2, so it cannot share the main one); `make` creates it when a subject uses that backend.
     type: string
     default: .venv-mediapipe
+  export:
+    description: >
+      The strands a user opens (rule export_strands, issue #14): results/{subject}/export/{method}/strands.<fmt>,
+      trimmed where they run into the bust (Stage I's bust SDF).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      formats:
+        description: >
+          Files written: hair, ply, obj, usdc, and abc (Alembic curves for Unreal's groom importer, written
+          through Blender's bpy in its own venv; `make run` builds it only when abc is asked for).
+        type: array
+        items: {type: string, enum: [hair, ply, obj, usdc, abc]}
+        uniqueItems: true
+        default: [hair, ply, usdc]
+      trim_tolerance_mm:
+        description: Depth inside the bust a strand may reach before it is cut there, millimetres.
+        type: number
+        minimum: 0
+        default: 1.0
+      bpy_venv:
+        description: The venv with bpy 4.5 (Blender as a Python module) for the abc format.
+        type: string
+        default: .venv-bpy
+  h3ds_eval:
+    description: The H3DS protocol of 'h3ds' subjects (rule h3ds_eval; keys of hairlib.metrics.h3ds.H3DSEvalConfig).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      scale:
+        description: Landmark alignment and ICP fit a similarity, the toolkit's default (false - rigid only).
+        type: boolean
+      icp_iterations:
+        description: ICP iterations (default 20, the toolkit's).
+        type: integer
+        minimum: 1
+      icp_threshold:
+        description: ICP stops when the mean error changes by less than this, millimetres.
+        type: number
+        exclusiveMinimum: 0
+      face_region:
+        description: Ground-truth region file (regions/<name>.txt) for ICP and the face row.
+        type: string
   evaluation:
     description: How strands are scored against ground truth.
     type: object

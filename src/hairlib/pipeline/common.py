@@ -42,6 +42,37 @@ def setup_logging(log_path: str | Path | None = None, level: int = logging.INFO)
         sys.stdout = _Tee(sys.__stdout__, log_file)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
                         handlers=[logging.StreamHandler(sys.stderr)], force=True)
+    job = getattr(sys.modules.get("__main__"), "snakemake", None)  # set in a rule's script by Snakemake
+    if job is not None:
+        log_job_start(job)
+
+
+def log_job_start(job) -> None:
+    """First lines of a rule's log: rule, wildcards, threads, resources and the resolved params
+    (the stage configs the rule passes its entry function); its timings are logged at exit."""
+    import atexit
+    import json
+    import resource
+    import time
+
+    def plain(v):
+        return {k: plain(x) for k, x in v.items()} if isinstance(v, dict) else (
+            [plain(x) for x in v] if isinstance(v, (list, tuple)) else v)
+
+    params = {k: plain(v) for k, v in dict(job.params.items()).items() if k != "code"}
+    wildcards = dict(job.wildcards.items())
+    log.info("job %s %s threads=%s resources=%s", job.rule, wildcards, job.threads,
+             {k: v for k, v in dict(job.resources.items()).items() if k not in ("_cores", "_nodes", "tmpdir")})
+    log.info("resolved config: %s", json.dumps(params, sort_keys=True, default=str))
+    t0, c0 = time.perf_counter(), time.process_time()
+
+    def timings() -> None:
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+        log.info("timings of %s: %.2f s wall, %.2f s CPU (+%.2f s in subprocesses), peak memory %.0f MB",
+                 job.rule, time.perf_counter() - t0, time.process_time() - c0, ch.ru_utime + ch.ru_stime, rss)
+
+    atexit.register(timings)
 
 
 @contextlib.contextmanager

@@ -185,21 +185,30 @@ def _mp_venv():
 
 
 @pytest.mark.skipif(_mp_venv() is None, reason="needs .venv-mediapipe (make mediapipe-venv)")
-def test_worker_portrait_mode_on_a_photo_and_a_blank_image(tmp_path):
+def test_portrait_backend_end_to_end_on_a_photo_and_a_faceless_view(tmp_path):
+    """compute_masks_dir with the real MediaPipe worker: the astronaut photo gets face-guided masks,
+    a blank view no face (listed as a fallback view) and, with no person either, is dropped."""
+    import json
+
     import skimage.data
+    import torch
 
-    from hairlib.io.images import write_image
-    from hairlib.preprocess.masks_portrait import run_portrait_worker
+    from hairlib.io.images import read_mask, write_image
+    from hairlib.preprocess.masks import compute_masks_dir
+    from hairlib.preprocess.segnet import SegNet
 
-    write_image(tmp_path / "a.png", skimage.data.astronaut())
-    write_image(tmp_path / "b.png", np.full((120, 100, 3), 128, np.uint8))
-    cues, version = run_portrait_worker([tmp_path / "a.png", tmp_path / "b.png"], venv=_mp_venv())
-    assert version == "0.10.21"
-    a, b = cues
-    assert a.points is not None and a.points.shape == (478, 3) and a.selfie.shape == (512, 512)
-    geo = face_geometry(a.points, a.contours)
-    assert 150 < geo.center[0] < 300 and 60 < geo.center[1] < 200  # her face, by eye x 180-270, y 75-185
-    assert a.pose is not None and a.pose_seg is not None and a.pose_seg.shape == (512, 512)
-    assert b.points is None and b.selfie.shape == (120, 100)
-    with pytest.raises(ValueError, match="missing.png"):
-        run_portrait_worker([tmp_path / "missing.png"], venv=_mp_venv())
+    torch.manual_seed(0)
+    net = SegNet((8, 16, 24, 32)).eval()  # untrained: the plumbing, not the network, is under test
+    torch.save({"model": net.state_dict(), "channels": [8, 16, 24, 32], "input_size": 64}, tmp_path / "segnet.pt")
+    write_image(tmp_path / "scene" / "images" / "000.png", skimage.data.astronaut())
+    write_image(tmp_path / "scene" / "images" / "001.png", np.full((120, 100, 3), 128, np.uint8))
+    rep = compute_masks_dir(tmp_path / "scene", tmp_path / "masks", "portrait", min_views=1,
+                            model_path=tmp_path / "segnet.pt", venv=_mp_venv())
+    assert rep["mediapipe"] == "0.10.21" and rep["views"] == ["000"] and rep["fallback_views"] == ["001"]
+    assert "001" in rep["dropped"] and rep["portrait_views"]["000"]["face"]
+    assert 80 < rep["portrait_views"]["000"]["face_width_px"] < 110  # her face, by eye about 95 px wide
+    hair = read_mask(tmp_path / "masks" / "hair" / "000.png") > 0.5
+    person = read_mask(tmp_path / "masks" / "person" / "000.png") > 0.5
+    assert hair.any() and not (hair & ~person).any()
+    assert not hair[300:].any()  # nothing below the collar is hair (her hair ends above row 140)
+    assert json.loads((tmp_path / "masks" / "masks.json").read_text())["fallback_views"] == ["001"]

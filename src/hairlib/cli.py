@@ -5,7 +5,7 @@
     hairlib convert IN OUT
     hairlib info PATH
     hairlib orient IMAGE OUT.png|OUT.npz [--mask M]
-    hairlib masks SCENE OUT [--backend provided|learned]
+    hairlib masks SCENE OUT [--backend provided|learned|portrait]
     hairlib landmarks SCENE OUT [--backend synthetic|provided|mediapipe]
     hairlib fit-head SCENE LANDMARKS OUT [--model template|generic_model.pkl]
 """
@@ -108,7 +108,8 @@ def _cmd_orient(a: argparse.Namespace) -> int:
 def _cmd_masks(a: argparse.Namespace) -> int:
     from .pipeline.preprocess import masks
 
-    masks(a.scene, a.out, a.backend, {}, segnet=a.model, device=a.device)
+    opts = {"venv": a.mp_venv} if a.backend == "portrait" else {}
+    masks(a.scene, a.out, a.backend, opts, segnet=a.model, device=a.device)
     print(f"masks written to {a.out}")
     return 0
 
@@ -187,8 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     k = sub.add_parser("masks", help="hair / bust / person masks of a scene folder")
     k.add_argument("scene", type=Path)
     k.add_argument("out", type=Path)
-    k.add_argument("--backend", choices=["provided", "learned"], default="provided")
-    k.add_argument("--model", type=Path, default=None, help="segnet.pt for the learned backend")
+    k.add_argument("--backend", choices=["provided", "learned", "portrait"], default="provided")
+    k.add_argument("--model", type=Path, default=None, help="segnet.pt for the learned and portrait backends")
+    k.add_argument("--mp-venv", default=None, help="portrait backend: the MediaPipe venv (default .venv-mediapipe)")
     k.add_argument("--device", default="auto")
     k.set_defaults(func=_cmd_masks)
 

@@ -13,6 +13,7 @@ include: "workflow/rules/scene.smk"
 include: "workflow/rules/preprocess.smk"
 include: "workflow/rules/prior.smk"
 include: "workflow/rules/coarse.smk"
+include: "workflow/rules/surface.smk"
 include: "workflow/rules/fine.smk"
 include: "workflow/rules/evaluate.smk"
 

@@ -178,6 +178,13 @@ properties:
             backend:
               type: string
               enum: [grid, mlp, oracle]
+        surface:
+          description: >
+            Visible-surface (rule visible_surface, issue #13) overrides for this subject: keys of
+            hairlib.surface.config.SurfaceConfig (min_views, top_cameras, target_vertices, num_points,
+            scalp_distance, ...); unset keys come from the profile.
+          type: object
+          default: {}
         fine:
           description: >
             Stage II (rule fine, issue #16) overrides for this subject: keys of
@@ -302,11 +309,24 @@ properties:
               type: integer
               minimum: 0
   head:
-    description: The head model fitted to every subject's landmarks (issue #3).
+    description: The head model fitted to every subject's landmarks (issue #3) or to a given head mesh (issue #13).
     type: object
     additionalProperties: false
     default: {}
     properties:
+      backend:
+        description: >
+          'landmarks' (fit to the 68 landmarks of every view, rule landmarks) or 'mesh' (fit to the
+          triangle mesh or point cloud at head.mesh, in the scene's frame, by Chamfer and normal terms;
+          for subjects without a visible face; hairlib.head.fit_mesh).
+        type: string
+        enum: [landmarks, mesh]
+        default: landmarks
+      mesh:
+        description: >
+          Head mesh or point cloud of the 'mesh' backend (.obj/.ply/.stl/.off, .xyz, .npy (N, 3) or .npz
+          key points), scene frame and units; '{subject}' in the path is replaced by the subject id.
+        type: string
       model:
         description: >
           'template' (hairlib's procedural bust in FLAME layout, shipped), or the path of a

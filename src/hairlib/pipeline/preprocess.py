@@ -37,10 +37,12 @@ def landmarks(scene_dir: str | Path, out_dir: str | Path, backend: str, options:
     return out_dir
 
 
-def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Path, model_cfg: dict[str, Any], *,
-             masks_dir: str | Path, device: Any = "auto", threads: int | None = None) -> Path:
+def head_fit(scene_dir: str | Path, landmarks_dir: str | Path | None, out_dir: str | Path, model_cfg: dict[str, Any], *,
+             masks_dir: str | Path, device: Any = "auto", threads: int | None = None,
+             mesh: str | Path | None = None) -> Path:
     """Rule ``head``: fit the head model (config key ``head``) to the landmarks of every view (with
-    ``head.silhouette``, also to the bust / person masks of the ``masks`` rule in ``masks_dir``).
+    ``head.silhouette``, also to the bust / person masks of the ``masks`` rule in ``masks_dir``), or,
+    with ``head.backend: mesh``, to the head mesh / point cloud ``mesh`` (``hairlib.head.fit_mesh``).
 
     ``out_dir/transform.json`` gets the scene's metric factor (``scene_to_metres``: 1 / fit
     scale for SfM-unit video scenes, 1 for metric scenes; ``hairlib.head.scene_to_metres``)."""
@@ -56,6 +58,21 @@ def head_fit(scene_dir: str | Path, landmarks_dir: str | Path, out_dir: str | Pa
             raise ValueError(f"config key 'head.model': {spec!r} is neither 'template' nor an existing file")
         model = load_head_model(spec, landmarks=model_cfg.get("landmark_embedding"), scalp=model_cfg.get("scalp"))
     out_dir = Path(out_dir)
+    backend = model_cfg.get("backend", "landmarks")
+    if backend == "mesh":
+        from ..head.fit_mesh import fit_mesh_dir
+        from ..head.template import template_head
+
+        if mesh is None:
+            raise ValueError("config key 'head.mesh': required with head.backend 'mesh'")
+        with atomic_output_dir(out_dir) as tmp:
+            mfit = fit_mesh_dir(scene_dir, mesh, tmp, model=model or template_head(),
+                                device=str(configure_torch(device, threads)))
+        log.info("head fit (mesh %s) written to %s: scale %.5g", mesh, out_dir, mfit.scale)
+        return out_dir
+    if backend != "landmarks" or landmarks_dir is None:
+        raise ValueError(f"config key 'head.backend': {backend!r} needs its input (landmarks: the landmarks "
+                         f"folder, mesh: head.mesh)")
     with atomic_output_dir(out_dir) as tmp:
         fit = fit_head_dir(scene_dir, landmarks_dir, tmp, masks_dir=masks_dir, model=model,
                            device=str(configure_torch(device, threads)), silhouette=bool(model_cfg.get("silhouette", False)))

@@ -18,10 +18,17 @@ def visible_surface(coarse_dir: str | Path, scene_dir: str | Path, head_dir: str
     to ``results/{subject}/surface/`` (visible_hair.ply, points.npz, scalp.obj, config.json, metrics.json).
 
     Args:
-        cfg: the resolved :class:`hairlib.surface.config.SurfaceConfig`.
+        cfg: the resolved :class:`hairlib.surface.config.SurfaceConfig`, or its ``config_dict`` (the
+            rule's ``config`` param).
     """
+    from ..stage_config import override
+    from ..surface.config import SurfaceConfig
     from ..surface.extract import extract_surface
 
+    if isinstance(cfg, dict):
+        cfg = override(SurfaceConfig(), {k: v for k, v in cfg.items() if k != "__config__"}, "surface")
+    if not isinstance(cfg, SurfaceConfig):
+        raise ValueError(f"visible_surface: expected a SurfaceConfig, got {type(cfg).__name__}")
     out_dir = Path(out_dir)
     with atomic_output_dir(out_dir) as tmp:
         extract_surface(coarse_dir, scene_dir, head_dir, tmp, cfg)

@@ -118,6 +118,52 @@ def test_every_module_imports_alone():
     assert p.returncode == 0, p.stdout + p.stderr
 
 
+def test_every_from_import_of_hairlib_names_something_that_exists():
+    """``from hairlib.x import name`` anywhere in the package, tests and benchmarks, including inside
+    functions (lazy imports a module-import test never runs): ``name`` is an attribute or a
+    submodule of hairlib.x. Catches callers left behind when code moves."""
+    import importlib
+
+    repo = PKG_ROOT.parent.parent
+    files = sorted(PKG_ROOT.rglob("*.py")) + sorted((repo / "tests").glob("*.py")) + \
+        sorted((repo / "benchmarks").glob("*.py")) + sorted((repo / "workflow" / "scripts").glob("*.py"))
+    wanted: dict[str, set[tuple[str, str]]] = {}
+    for f in files:
+        tree = ast.parse(f.read_text(), filename=str(f))
+        is_pkg = f.name == "__init__.py"
+        if f.is_relative_to(PKG_ROOT):
+            parts = list(f.relative_to(PKG_ROOT.parent).with_suffix("").parts)
+            here = ".".join(parts[:-1] if is_pkg else parts)
+        else:
+            here = None
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                if here is None:
+                    continue
+                base = (here if is_pkg else here.rpartition(".")[0]).split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.split(".")[0] != "hairlib":
+                continue
+            for a in node.names:
+                wanted.setdefault(mod, set()).add((a.name, f"{f.name}:{node.lineno}"))
+    missing = []
+    for mod, names in sorted(wanted.items()):
+        try:
+            m = importlib.import_module(mod)
+        except ImportError as e:
+            missing += [f"{where}: {mod} ({e})" for _, where in names]
+            continue
+        for name, where in sorted(names):
+            if name != "*" and not hasattr(m, name) and _module_file(f"{mod}.{name}") is None:
+                missing.append(f"{where}: from {mod} import {name}")
+    assert not missing, "\n".join(missing)
+
+
 def test_orientation_cli_path_does_not_import_torch():
     """`hairlib orient` (the Gabor path) loads no torch: importing it costs seconds."""
     code = ("import sys, hairlib.cli, hairlib.preprocess.orientation, hairlib.io.images; "

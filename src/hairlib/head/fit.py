@@ -232,6 +232,13 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
     dev = device if isinstance(device, torch.device) else resolve_device(str(device))
     dt = torch.float64
     units = scene_units_of(scene)
+    if silhouette:
+        if bust_masks is None or person_masks is None:
+            raise ValueError("head/fit.py: silhouette=True needs bust_masks and person_masks (one per scene view, "
+                             "from the masks rule's results/{subject}/masks/{bust,person}/; fit_head_dir reads them)")
+        if len(bust_masks) != scene.num_views or len(person_masks) != scene.num_views:
+            raise ValueError(f"head/fit.py: {len(bust_masks)} bust and {len(person_masks)} person masks for "
+                             f"{scene.num_views} views of scene {scene.root}")
     if list(landmarks.names) != list(scene.names):
         raise ValueError(f"head/fit.py: landmarks are for views {landmarks.names[:5]}... but the scene "
                          f"{scene.root} has views {scene.names[:5]}... ({landmarks.num_views} vs {scene.num_views})")
@@ -290,12 +297,6 @@ def fit_head(scene: Scene, landmarks: Landmarks, model: HeadModel, *, device="cp
 
     sil = None
     if silhouette:
-        if bust_masks is None or person_masks is None:
-            raise ValueError("head/fit.py: silhouette=True needs bust_masks and person_masks (one per scene view, "
-                             "from the masks rule's results/{subject}/masks/{bust,person}/; fit_head_dir reads them)")
-        if len(bust_masks) != scene.num_views or len(person_masks) != scene.num_views:
-            raise ValueError(f"head/fit.py: {len(bust_masks)} bust and {len(person_masks)} person masks for "
-                             f"{scene.num_views} views of scene {scene.root}")
         bm, pm = bust_masks, person_masks
         # the views of the landmark term (tried: all views with masks made L-BFGS stall, see report)
         dts, pix = _silhouette_targets([pm[i] for i in used], [bm[i] for i in used], 300, seed, dev, dt)

@@ -42,9 +42,10 @@ class Landmarks:
     backend: str = "unknown"
 
     def __post_init__(self) -> None:
-        self.points = np.asarray(self.points, dtype=np.float64)
-        self.confidence = np.asarray(self.confidence, dtype=np.float64)
-        self.has_face = np.asarray(self.has_face, dtype=bool).reshape(-1)
+        # copies: the face-less views are blanked below, which must not write into the caller's arrays
+        self.points = np.array(self.points, dtype=np.float64)
+        self.confidence = np.array(self.confidence, dtype=np.float64)
+        self.has_face = np.array(self.has_face, dtype=bool).reshape(-1)
         n = len(self.has_face)
         if not self.names:
             self.names = [f"{i:03d}" for i in range(n)]

@@ -47,7 +47,6 @@ from typing import Literal
 
 import cv2
 import numpy as np
-import scipy.fft as sfft
 from threadpoolctl import threadpool_limits
 
 from hairlib.io.images import read_image, write_image
@@ -332,19 +331,29 @@ def _spectra(cfg: OrientationConfig, n0: int, n1: int) -> np.ndarray:
         rows = np.zeros((len(qc), 2 * r + 1, n1), np.float64)
         for dx in range(-r, r + 1):
             rows[:, :, dx % n1] += qc[:, :, dx + r]
-        rows_f = sfft.rfft(rows, axis=2, workers=_WORKERS)
+        rows_f = np.fft.rfft(rows, axis=2)
         full = np.zeros((len(qc), n0, n1 // 2 + 1), np.complex128)
         for dy in range(-r, r + 1):
             full[:, dy % n0] += rows_f[:, dy + r]
-        spec[c0:c0 + chunk] = sfft.fft(full, axis=1, workers=_WORKERS, overwrite_x=True)
+        spec[c0:c0 + chunk] = np.fft.fft(full, axis=1)
     if np.abs(spec.imag).max() <= 1e-6 * max(float(np.abs(spec.real).max()), 1e-30):
         return np.ascontiguousarray(spec.real)
     return spec
 
 
 def _fast_len(n: int) -> int:
-    """Smallest 5-smooth length >= n (a fast real-FFT size)."""
-    return int(sfft.next_fast_len(n, real=True))
+    """Smallest 5-smooth length >= n (a fast real-FFT size, as ``scipy.fft.next_fast_len(n, real=True)``)."""
+    best, p5 = 2 * max(int(n), 1), 1
+    while p5 < 2 * n:
+        p35 = p5
+        while p35 < 2 * n:
+            m = p35
+            while m < n:
+                m *= 2
+            best = min(best, m)
+            p35 *= 3
+        p5 *= 5
+    return best
 
 
 # ----------------------------------------------------------------------------- filtering
@@ -386,20 +395,23 @@ def _responses_fft(patch: np.ndarray, cfg: OrientationConfig, off: tuple[int, in
 
     The bank responses are then R_b = sum_k U[b, k] B_k (``_reduce``): K (31 for the paper's
     bank) inverse FFTs instead of A = 180. Products and inverse FFTs run ``chunk`` kernels at a
-    time (memory: one (chunk, n0, n1 // 2 + 1) complex64 buffer).
+    time in each worker thread (memory: one (chunk, n0, n1 // 2 + 1) complex64 buffer per worker).
     """
     n0, n1 = patch.shape
     (o0, o1), (h, w) = off, size
     spec = _spectra(cfg, n0, n1)
-    fi = sfft.rfft2(patch, workers=_WORKERS).astype(np.complex64, copy=False)
+    fi = np.fft.rfft2(patch)  # float32 in, complex64 out (numpy >= 2)
     K = spec.shape[0]
     out = np.empty((K, h, w), np.float32)
-    buf = np.empty((min(chunk, K),) + fi.shape, np.complex64)
-    for c0 in range(0, K, chunk):
-        sp = spec[c0:c0 + chunk]
-        prod = np.multiply(fi[None], sp, out=buf[:len(sp)])
-        resp = sfft.irfft2(prod, s=(n0, n1), workers=_WORKERS, overwrite_x=True)
-        out[c0:c0 + len(sp)] = resp[:, o0:o0 + h, o1:o1 + w]
+
+    def run(c0: int) -> None:
+        prod = fi[None] * spec[c0:c0 + chunk]
+        out[c0:c0 + len(prod)] = np.fft.irfft2(prod, s=(n0, n1))[:, o0:o0 + h, o1:o1 + w]
+
+    # chunks in ``_WORKERS`` threads (numpy's FFT releases the GIL); numpy.fft rather than
+    # scipy.fft: importing scipy.fft costs ~0.7 s of CPU, more than the whole 512 x 512 map
+    with ThreadPoolExecutor(max(1, _WORKERS)) as pool:
+        list(pool.map(run, range(0, K, chunk)))
     return out.reshape(K, h * w)
 
 

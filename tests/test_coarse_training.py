@@ -121,7 +121,7 @@ def test_mlp_backend_geometric_init_and_step(data, tmp_path):
     assert all(math.isfinite(v["total"]) for v in vals)
 
 
-def _truth_fields(cfg, res=40):
+def _truth_fields(cfg, res=40, inv_s=400.0):
     """Grid fields holding the subject's exact SDFs (unit frame: metres / 0.2), frozen."""
     from hairlib.coarse.fields_grid import GridFields
 
@@ -131,41 +131,56 @@ def _truth_fields(cfg, res=40):
     with torch.no_grad():
         f.sdf_hair.copy_((X - torch.tensor(cs.HAIR_C / 0.2, dtype=torch.float32)).norm(dim=-1) - cs.HAIR_R / 0.2)
         f.sdf_bust.copy_((X - torch.tensor(cs.HEAD_C / 0.2, dtype=torch.float32)).norm(dim=-1) - cs.HEAD_R / 0.2)
-        f.variance.fill_(math.log(400.0) / 10)
+        f.variance.fill_(math.log(inv_s) / 10)
     for p in f.parameters():
         p.requires_grad_(False)
     return f
 
 
+def _reprojection_px(a, b, pts):
+    """Mean pixel distance (V,) between the projections of pts (N, 3) by two camera batches."""
+    ua, _ = a.project(pts)
+    ub, _ = b.project(pts)
+    return (ua - ub).norm(dim=-1).mean(-1)
+
+
 def test_camera_refinement_moves_perturbed_poses_towards_the_truth(subject):
-    from hairlib.coarse.refine import pose_errors, so3_exp
+    """Fields frozen at the true SDFs, poses perturbed by about 2 px: learning the corrections from
+    the mask loss brings the reprojection of the object's surface points back towards the truth
+    (pose components the spheres leave unobservable do not count in this error)."""
+    from hairlib.coarse.refine import so3_exp
     from hairlib.geometry.cameras import CameraBatch
 
     cfg = replace(FAST, refine_cameras=True, refine_until=1.0, w_color=0.0, w_dir=0.0, w_head=0.0, w_eikonal=0.0,
-                  w_tv=0.0, w_mask=1.0, lr_pose=3e-3, images_per_batch=4, rays_per_image=96, iterations=120,
-                  warmup=1, carve=False, n_samples=24, n_importance=16, up_sample_steps=2, cos_anneal=0)
+                  w_tv=0.0, w_mask=1.0, lr_pose=1e-2, images_per_batch=4, rays_per_image=64, iterations=40,
+                  warmup=1, lr_final=0.2, n_samples=24, n_importance=16, up_sample_steps=2, cos_anneal=0)
     data = load_coarse_data(*cs.dirs(subject), cfg, CPU)
     truth = data.cams
     g = torch.Generator().manual_seed(3)
     n = len(truth)
-    w = torch.randn(n, 3, generator=g) * 0.03
-    dt = torch.randn(n, 3, generator=g) * 0.04
+    w = torch.randn(n, 3, generator=g) * 0.04
+    dt = torch.randn(n, 3, generator=g) * 0.05
     w[0], dt[0] = 0, 0  # the anchor view
     dR = so3_exp(w)
     data.cams = CameraBatch(truth.K, dR @ truth.R, torch.einsum("bij,bj->bi", dR, truth.t) + dt, truth.width,
                             truth.height)
     tr = CoarseTrainer(data, cfg, subject.parent / "refine_run", CPU)
-    tr.fields = _truth_fields(cfg)
+    tr.fields = _truth_fields(cfg, inv_s=100.0)
     tr.model["fields"] = tr.fields
     tr._build_optimizer()
-    ang0, d0 = pose_errors(data.cams, truth)
+    # points on both spheres, unit frame
+    u = torch.randn(400, 3, generator=g)
+    u = u / u.norm(dim=-1, keepdim=True)
+    pts = torch.cat([u[:200] * cs.HAIR_R / 0.2 + torch.tensor(cs.HAIR_C / 0.2, dtype=torch.float32),
+                     u[200:] * cs.HEAD_R / 0.2 + torch.tensor(cs.HEAD_C / 0.2, dtype=torch.float32)])
+    e0 = _reprojection_px(data.cams, truth, pts)
     for _ in range(cfg.iterations):
         tr.train_step()
     with torch.no_grad():
-        ang1, d1 = pose_errors(tr.cameras(), truth)
-    # translation errors shrink well; rotations (partly unobservable on spheres) do not grow much
-    assert float(d1[1:].mean()) < 0.6 * float(d0[1:].mean())
-    assert float(ang1[1:].mean()) < 1.2 * float(ang0[1:].mean()) + 1e-3
+        e1 = _reprojection_px(tr.cameras(), truth, pts)
+    moved = [v for v in data.train if v != 0]  # trained views but the anchor
+    assert float(e0[moved].mean()) > 1.0  # the perturbation is visible (pixels)
+    assert float(e1[moved].mean()) < 0.6 * float(e0[moved].mean())  # measured 1.22 -> 0.46 px
 
 
 def test_entry_writes_the_contract(subject, tmp_path):

@@ -67,7 +67,7 @@ class CoarseConfig:
     """fractions of ``iterations`` at which the grids move to the next resolution."""
     feature_dim: int = 8
     """feature channels per SDF (grid backend; the mlp backend uses ``mlp_feature``)."""
-    feature_res: int = 64
+    feature_res: int = 32
     """resolution of the feature and orientation grids (grid backend)."""
     colour_hidden: int = 64
     """hidden width of the grid backend's colour MLP."""
@@ -167,6 +167,8 @@ class CoarseConfig:
                 bad(key, f"loss weight must be >= 0, got {getattr(self, key)}")
         if any(h < 0 for h in self.holdout) or len(set(self.holdout)) != len(self.holdout):
             bad("holdout", f"distinct view indices >= 0, got {list(self.holdout)}")
+        if self.val_every < 0 or (self.val_every and self.val_every % self.log_every):
+            bad("val_every", f"must be 0 or a multiple of log_every ({self.log_every}), got {self.val_every}")
         if self.mlp_skip < 0 or self.mlp_skip >= self.mlp_layers:
             bad("mlp_skip", f"must be in [0, mlp_layers), got {self.mlp_skip}")
 

@@ -114,18 +114,25 @@ def _view_inputs(name: str, masks_dir: Path, orient_dir: Path) -> tuple[dict[str
 
 
 def _head_samples(mesh, centre: np.ndarray, radius: float, n: int, res: int, seed: int):
-    """Surface samples with normals, and an inside grid by the sign of (x - q) . n_q at the nearest sample q."""
+    """Surface samples with unit outward normals, and an inside grid (res^3 over [-1, 1]^3): ray-parity
+    containment (trimesh, embree) for a watertight mesh, else the sign of (x - q) . n_q at the
+    nearest surface sample q."""
     import trimesh
-    from scipy.spatial import cKDTree
 
     m = trimesh.Trimesh((np.asarray(mesh.vertices) - centre) / radius, np.asarray(mesh.faces), process=False)
     pts, fi = trimesh.sample.sample_surface(m, max(n, 20000), seed=seed)
     nrm = m.face_normals[fi]
     a = np.linspace(-1, 1, res)
     X = np.stack(np.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
-    _, j = cKDTree(pts).query(X, workers=1)
-    inside = ((X - pts[j]) * nrm[j]).sum(-1) < 0
-    return pts.astype(np.float32), nrm.astype(np.float32), inside.reshape(res, res, res)
+    if m.is_watertight:
+        inside = m.contains(X)
+    else:
+        from scipy.spatial import cKDTree
+
+        log.warning("coarse: head mesh is not watertight: inside test by the nearest surface normal")
+        _, j = cKDTree(pts).query(X, workers=1)
+        inside = ((X - pts[j]) * nrm[j]).sum(-1) < 0
+    return pts.astype(np.float32), nrm.astype(np.float32), np.asarray(inside).reshape(res, res, res)
 
 
 def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | Path,

@@ -64,8 +64,9 @@ class GridFields(CoarseFields):
             layers += [nn.Linear(d_in if i == 0 else w, w), nn.ReLU()]
         layers.append(nn.Linear(w if cfg.colour_layers else d_in, 3))
         self.colour_net = nn.Sequential(*layers)
-        self._vol_hair: torch.Tensor | None = None
-        self._vol_bust: torch.Tensor | None = None
+        self._vol: torch.Tensor | None = None
+        self._sdf2: torch.Tensor | None = None
+        self._feat: torch.Tensor | None = None
 
     @property
     def resolution(self) -> int:
@@ -81,31 +82,34 @@ class GridFields(CoarseFields):
             old = getattr(self, name)
             new = F.interpolate(old[None, None], size=(res, res, res), mode="trilinear", align_corners=True)[0, 0]
             setattr(self, name, nn.Parameter(new.contiguous()))
-        self._vol_hair = self._vol_bust = None
+        self._vol = self._sdf2 = self._feat = None
         return True
 
     def prepare(self) -> None:
-        self._vol_hair = torch.cat([self.sdf_hair[None], _central_gradient(self.sdf_hair)], 0)
-        self._vol_bust = torch.cat([self.sdf_bust[None], _central_gradient(self.sdf_bust)], 0)
+        """Stack (f_hair, grad f_hair, f_bust, grad f_bust) into one 8-channel volume and both feature
+        grids into one, so each query is two ``grid_sample`` calls."""
+        self._vol = torch.cat([self.sdf_hair[None], _central_gradient(self.sdf_hair),
+                               self.sdf_bust[None], _central_gradient(self.sdf_bust)], 0)
+        self._sdf2 = self._vol[[0, 4]]
+        self._feat = torch.cat([self.feat_hair, self.feat_bust], 0)
 
-    def _vols(self) -> tuple[torch.Tensor, torch.Tensor]:
-        if self._vol_hair is None or self._vol_bust is None:
+    def _vols(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        if self._vol is None:
             self.prepare()
-        return self._vol_hair, self._vol_bust  # type: ignore[return-value]
+        return self._vol, self._sdf2, self._feat  # type: ignore[return-value]
 
     def forward(self, x: torch.Tensor, with_grad: bool = True) -> FieldOutput:
-        vh, vb = self._vols()
-        h, b = _lookup(vh, x), _lookup(vb, x)
-        fh, fb = _lookup(self.feat_hair, x), _lookup(self.feat_bust, x)
+        vol, _, feat = self._vols()
+        v, fe = _lookup(vol, x), _lookup(feat, x)
         f = self.cfg.feature_dim
-        return FieldOutput(h[:, 0], b[:, 0], h[:, 1:], b[:, 1:], fh[:, :f], fb, torch.tanh(fh[:, f:]))
+        return FieldOutput(v[:, 0], v[:, 4], v[:, 1:4], v[:, 5:8], fe[:, :f], fe[:, f + 3:], torch.tanh(fe[:, f:f + 3]))
 
     def sdf(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        vh, vb = self._vols()
-        return _lookup(vh[:1], x)[:, 0], _lookup(vb[:1], x)[:, 0]
+        v = _lookup(self._vols()[1], x)
+        return v[:, 0], v[:, 1]
 
     def bust_sdf_and_grad(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        b = _lookup(self._vols()[1], x)
+        b = _lookup(self._vols()[0][4:8], x)
         return b[:, 0], b[:, 1:]
 
     def beta_at(self, x: torch.Tensor) -> torch.Tensor:
@@ -120,10 +124,9 @@ class GridFields(CoarseFields):
     def regularisers(self) -> dict[str, torch.Tensor]:
         """``tv``: mean squared change of the finite-difference normal between neighbouring voxels
         (curvature smoothness of both SDF grids)."""
-        vh, vb = self._vols()
+        vol = self._vols()[0]
         tv = 0.0
-        for v in (vh, vb):
-            g = v[1:]
+        for g in (vol[1:4], vol[5:8]):
             tv = tv + sum(((g.narrow(a + 1, 1, g.shape[a + 1] - 1) - g.narrow(a + 1, 0, g.shape[a + 1] - 1)) ** 2).mean()
                           for a in range(3))
         return {"tv": tv}

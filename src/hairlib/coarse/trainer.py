@@ -78,7 +78,9 @@ class CoarseTrainer:
         groups = self.fields.param_groups(self.cfg.lr, self.cfg.lr_grid)
         groups.append({"params": list(self.pose.parameters()), "lr": self.cfg.lr_pose, "base_lr": self.cfg.lr_pose,
                        "pose": True})
-        self.opt = torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
+        # fused Adam (one kernel over all tensors; CPU and CUDA) where this torch build has it
+        kw = {"fused": True} if self.device.type in ("cpu", "cuda") else {}
+        self.opt = torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15, **kw)
 
     def _set_resolution(self, step: int) -> None:
         if self.cfg.backend == "grid" and self.fields.set_resolution(self.cfg.grid_res_at(step)):  # type: ignore[attr-defined]
@@ -201,9 +203,9 @@ class CoarseTrainer:
                 rate = (self.step - s0) / max(el, 1e-9)
                 eta = (cfg.iterations - self.step) / max(rate, 1e-9)
                 self.curve.append({"step": self.step, **{k: round(v, 6) for k, v in vals.items()},
-                                   "inv_s": round(float(self.fields.inv_s()), 3), "time_s": round(el, 2)})
+                                   "inv_s": round(float(self.fields.inv_s().detach()), 3), "time_s": round(el, 2)})
                 log.info("coarse: step %d/%d %s s=%.1f | %.2f it/s, %d rays/s, ETA %.0f s", self.step, cfg.iterations,
-                         " ".join(f"{k}={v:.4g}" for k, v in vals.items()), float(self.fields.inv_s()), rate,
+                         " ".join(f"{k}={v:.4g}" for k, v in vals.items()), float(self.fields.inv_s().detach()), rate,
                          rate * cfg.rays_per_step, eta)
                 if on_log is not None:
                     on_log(self.step)

@@ -75,7 +75,14 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
     t0 = time.perf_counter()
     data = load_coarse_data(scene_dir, masks_dir, orientation_dir, head_dir, cfg, device)
     trainer = CoarseTrainer(data, cfg, run_dir, device)
-    summary = trainer.train()
+
+    def on_log(step: int) -> None:  # held-out IoU in the curve every cfg.val_every steps
+        if cfg.val_every and step % cfg.val_every == 0:
+            v = validation(trainer.fields, data, cfg, None)
+            trainer.curve[-1].update(hair_iou=round(v["hair_iou"], 4), bust_iou=round(v["bust_iou"], 4))
+            log.info("coarse: step %d: held-out hair IoU %.3f, bust IoU %.3f", step, v["hair_iou"], v["bust_iou"])
+
+    summary = trainer.train(on_log=on_log)
     t_train = time.perf_counter() - t0
     with atomic_output_dir(out_dir) as tmp:
         write_config(cfg, tmp / "config.json")
@@ -90,7 +97,7 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
             "steps": summary["steps"], "train_seconds": round(t_train, 1),
             "rays_per_step": cfg.rays_per_step, "final_losses": summary["curve"][-1] if summary["curve"] else {},
             "curve": summary["curve"], "validation": val, "hair_iou": val["hair_iou"], "bust_iou": val["bust_iou"],
-            "inv_s": float(trainer.fields.inv_s()), **mesh_info, "run": run_info(),
+            "inv_s": float(trainer.fields.inv_s().detach()), **mesh_info, "run": run_info(),
         }
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str) + "\n")
     log.info("coarse: done in %.1f s: held-out hair IoU %.3f, bust IoU %.3f (%s) -> %s", time.perf_counter() - t0,

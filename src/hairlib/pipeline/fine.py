@@ -70,6 +70,28 @@ def _preview(path: Path, strands, scene, views: tuple[int, ...] = (0, 4, 8), max
     plt.close(fig)
 
 
+def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair, vae, cfg, scene_to_metres: float,
+                 unit: float, dev):
+    """The FineInputs and StrandDecoder of one subject (roots, scalp mask, S, render loss)."""
+    import torch
+
+    from ..fine.config import uses_render
+    from ..fine.decode import StrandDecoder, sample_scalp_roots
+    from ..fine.trainer import FineInputs
+    from ..prior.textures import scalp_grid_full
+
+    roots = sample_scalp_roots(head, verts, cfg.num_roots, seed=cfg.seed).to(dev)
+    decoder = StrandDecoder(vae, roots)
+    mask = torch.as_tensor(scalp_grid_full(head, verts, cfg.texture_resolution).mask, device=dev)
+    surface = torch.as_tensor(load_surface_points(surface_dir), device=dev)
+    render_loss, render_modules = None, []
+    if uses_render(cfg):
+        from ..fine.render_loss import build_render_loss
+
+        render_loss, render_modules = build_render_loss(scene, masks_dir, coarse_dir, cfg, scene_to_metres, dev)
+    return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules), decoder
+
+
 def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path, head_dir: str | Path,
          vae_pt: str | Path, diffusion_pt: str | Path | None, out_dir: str | Path, *, method: str, cfg=None,
          profile: str = "preview", device: str = "auto", masks_dir: str | Path | None = None) -> Path:
@@ -86,7 +108,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
 
     from ..coarse.grids import load_grid
     from ..device import resolve_device
-    from ..fine.config import BASELINES, PROFILES, method_config, uses_render
+    from ..fine.config import BASELINES, PROFILES, method_config
     from ..geometry.rays import bounding_sphere
     from ..head import scene_to_metres
     from ..io.scene import load_scene
@@ -102,7 +124,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
     scene = load_scene(scene_dir)
     f = scene_to_metres(head_dir)
     unit = float(bounding_sphere(scene.scale_mat)[1]) * f
-    from ..fine.decode import StrandDecoder, load_fitted_head, sample_scalp_roots
+    from ..fine.decode import load_fitted_head
     from ..fine.export import (decode_texture_strands, strand_stats, texel_roots, trim_inside_bust,
                                write_strand_files)
 
@@ -143,18 +165,10 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
             arr = field_trace(ex_roots, f_hair, num_points=int(vae.num_points)).as_array()
             (tmp / "curves.csv").write_text("step\n")
         else:
-            from ..fine.trainer import FineInputs, train_fine
+            from ..fine.trainer import train_fine
 
-            roots = sample_scalp_roots(head, verts, cfg.num_roots, seed=cfg.seed).to(dev)
-            decoder = StrandDecoder(vae, roots)
-            mask = torch.as_tensor(scalp_grid_full(head, verts, cfg.texture_resolution).mask, device=dev)
-            surface = torch.as_tensor(load_surface_points(surface_dir), device=dev)
-            render_loss, render_modules = None, []
-            if uses_render(cfg):
-                from ..fine.render_loss import build_render_loss
-
-                render_loss, render_modules = build_render_loss(scene, masks_dir, coarse_dir, cfg, f, dev)
-            inputs = FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules)
+            inputs, decoder = build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair, vae, cfg,
+                                           f, unit, dev)
             key = _run_key(cfg, method, [Path(vae_pt), Path(diffusion_pt or ""), coarse_dir / "hair_sdf.npz",
                                          Path(surface_dir) / "points.npz"])
             run = out_dir.parent / "runs" / f"{method}-{key}"

@@ -139,6 +139,9 @@ def select_k_nearest(uv: torch.Tensor, z: torch.Tensor, faces: torch.Tensor, hei
     zq_scale = ((1 << _ZBITS) - 1) / max(zq_hi - zq_lo, 1e-12)
     done = torch.zeros(HW, dtype=torch.bool, device=dev)
     kept_pix, kept_z, kept_f = [], [], []
+    cnt = torch.zeros(HW, dtype=torch.int64, device=dev)  # candidates nearer than the next chunk's faces
+    pend_pix = torch.zeros(0, dtype=torch.int64, device=dev)  # candidates not counted yet (deeper)
+    pend_z = torch.zeros(0, dtype=dt, device=dev)
     for c in range(len(starts) - 1):
         s, e = starts[c], starts[c + 1]
         if s >= e:
@@ -166,7 +169,7 @@ def select_k_nearest(uv: torch.Tensor, z: torch.Tensor, faces: torch.Tensor, hei
         px = rep[0] + (local - dy * rep[2])
         py = rep[1] + dy
         pix = (py * width + px).long()
-        sel = ~done[pix]
+        sel = ~done[pix] if c > 0 else torch.ones_like(pix, dtype=torch.bool)
         vx, vy, vz = (rep[3], rep[4], rep[5]), (rep[6], rep[7], rep[8]), (rep[9], rep[10], rep[11])
         b = barycentric(px, py, vx, vy)
         inside = (b[0] > 0) & (b[1] > 0) & (b[2] > 0)
@@ -179,14 +182,19 @@ def select_k_nearest(uv: torch.Tensor, z: torch.Tensor, faces: torch.Tensor, hei
         sel &= zp > 0
         if depth_limit is not None:
             sel &= zp < depth_limit[pix]
-        if _DEBUG: print('chunk', c, 'faces', f.numel(), 'pairs', P, 'kept', int(sel.sum()))
-        kept_pix.append(pix[sel])
-        kept_z.append(zp[sel])
-        kept_f.append(pf[sel])
-        if c + 2 < len(starts):  # mark pixels with k candidates nearer than every face to come
+        idx = sel.nonzero().squeeze(1)
+        if _DEBUG:
+            print('chunk', c, 'faces', f.numel(), 'pairs', P, 'kept', idx.numel())
+        kp, kz = pix.index_select(0, idx), zp.index_select(0, idx)
+        kept_pix.append(kp)
+        kept_z.append(kz)
+        kept_f.append(pf.index_select(0, idx))
+        if c + 2 < len(starts):  # finished: k candidates nearer than every face still to come
             z_next = zmin[starts[c + 1]]
-            kp, kz = torch.cat(kept_pix), torch.cat(kept_z)
-            cnt = torch.bincount(kp[kz <= z_next], minlength=HW)
+            kp, kz = torch.cat([pend_pix, kp]), torch.cat([pend_z, kz])
+            near = kz <= z_next
+            cnt += torch.bincount(kp[near], minlength=HW)
+            pend_pix, pend_z = kp[~near], kz[~near]
             done = cnt >= k
 
     pix, zc, fc = torch.cat(kept_pix), torch.cat(kept_z), torch.cat(kept_f)

@@ -102,11 +102,22 @@ def _check(verts: torch.Tensor, faces: torch.Tensor, cam: CameraBatch, name: str
 
 
 def _face_features(features: torch.Tensor | None, n_faces: int, n_verts: int,
-                   features_on: Literal["auto", "face", "vertex"], name: str) -> tuple[torch.Tensor | None, str]:
+                   features_on: Literal["auto", "face", "vertex"], name: str,
+                   feature_index: torch.Tensor | None = None) -> tuple[torch.Tensor | None, str]:
     if features is None:
         return None, "face"
     if features.dim() != 2:
         raise ValueError(f"{name}: features must be (F, C) or (V, C), got {tuple(features.shape)}")
+    if feature_index is not None:
+        n_rows = {"face": n_faces, "vertex": n_verts}.get(features_on)
+        if n_rows is None:
+            raise ValueError(f"{name}: feature_index needs features_on='face' or 'vertex'")
+        if feature_index.shape != (n_rows,):
+            raise ValueError(f"{name}: feature_index must be ({n_rows},) for features_on={features_on!r}, "
+                             f"got {tuple(feature_index.shape)}")
+        if n_rows and (int(feature_index.min()) < 0 or int(feature_index.max()) >= features.shape[0]):
+            raise ValueError(f"{name}: feature_index out of range [0, {features.shape[0]})")
+        return features, features_on
     n = features.shape[0]
     if features_on == "auto":
         if n == n_faces == n_verts:
@@ -115,6 +126,14 @@ def _face_features(features: torch.Tensor | None, n_faces: int, n_verts: int,
     if features_on == "bad" or (features_on == "face" and n != n_faces) or (features_on == "vertex" and n != n_verts):
         raise ValueError(f"{name}: features have {n} rows; expected F={n_faces} (per face) or V={n_verts} (per vertex)")
     return features, features_on
+
+
+def _slot_features(feats, on, f, fv, bw, feature_index):
+    """(M, C) features of the M slots: the face's row, or the barycentric mix of its vertices' rows."""
+    if on == "vertex":
+        rows = fv if feature_index is None else feature_index[fv]
+        return (bw.unsqueeze(-1) * feats[rows]).sum(1)
+    return feats[f if feature_index is None else feature_index[f]]
 
 
 def occluder_depth_map(occluder_verts: torch.Tensor, occluder_faces: torch.Tensor, cam: CameraBatch,
@@ -144,25 +163,24 @@ def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, 
     pix = torch.div(flat, face_idx.shape[1], rounding_mode="floor")
     px = (pix % W).to(verts.dtype)
     py = torch.div(pix, W, rounding_mode="floor").to(verts.dtype)
-    uvT, zT = uv.T.contiguous(), z[None]
-    cols = [uvT[:, faces.T].reshape(6, -1), zT[:, faces.T].reshape(3, -1)]  # u0 u1 u2 v0 v1 v2, z0 z1 z2
-    if inside_edges is not None:  # (E * 4, F): ax bx ay by per edge
-        cols.append(uvT[:, inside_edges.permute(1, 2, 0)].transpose(0, 1).reshape(-1, faces.shape[0]))
-    table = torch.cat(cols, 0)  # (D, F)
-    rows = table.index_select(1, f).unbind(0)  # D tensors of (M,); unbind: one stack in backward
-    vx, vy, vz = (rows[0], rows[1], rows[2]), (rows[3], rows[4], rows[5]), (rows[6], rows[7], rows[8])
+    ids = faces[f]  # (M, 3)
+    if inside_edges is not None:
+        ids = torch.cat([ids, inside_edges[f].reshape(f.shape[0], -1)], 1)  # (M, 3 + 2E)
+    g = torch.cat([uv, z[:, None]], 1)[ids].permute(2, 1, 0).contiguous()  # (3: u v z, 3 + 2E, M)
+    u_rows, v_rows, z_rows = (x.unbind(0) for x in g.unbind(0))  # unbind: one stack in backward
+    vx, vy, vz = u_rows[:3], v_rows[:3], z_rows[:3]
     b = barycentric(px, py, vx, vy)
     inside = (b[0] > 0) & (b[1] > 0) & (b[2] > 0)
     d2 = point_triangle_dist2(px, py, vx, vy)
     if inside_edges is not None:  # inside: distance to the primitive's outline, not the triangle's
         d_in = None
         for e in range(inside_edges.shape[1]):
-            ax, bx, ay, by = rows[9 + 4 * e], rows[10 + 4 * e], rows[11 + 4 * e], rows[12 + 4 * e]
+            ax, ay, bx, by = u_rows[3 + 2 * e], v_rows[3 + 2 * e], u_rows[4 + 2 * e], v_rows[4 + 2 * e]
             d = point_segment_dist2(px, py, ax, ay, bx, by)
             d_in = d if d_in is None else torch.minimum(d_in, d)
         d2 = torch.where(inside, d_in, d2)
     zp, bw = interpolate_depth(b, vz, perspective_correct, clip)
-    return flat, f, faces[f], torch.where(inside, -d2, d2), zp, torch.stack(bw, -1)
+    return flat, f, ids[:, :3], torch.where(inside, -d2, d2), zp, torch.stack(bw, -1)
 
 
 def _dense(flat: torch.Tensor, values: torch.Tensor, n: int, fill: float) -> torch.Tensor:
@@ -176,7 +194,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
                    occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
                    background: torch.Tensor | None = None, znear: float = 0.1, zfar: float = 10.0,
                    perspective_correct: bool = False, inside_edges: torch.Tensor | None = None,
-                   max_pairs: int = 1 << 20) -> RasterOutput:
+                   feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20) -> RasterOutput:
     """Soft-rasterise a triangle mesh seen by one camera (PyTorch3D semantics, module docstring).
 
     Args:
@@ -190,6 +208,9 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
         gamma: depth softmax temperature on z_inv (unitless).
         features: (F, C) per-face or (V, C) per-vertex features (barycentric interpolation);
             ``features_on`` disambiguates when F == V. None: C = 0.
+        feature_index: optional (F,) or (V,) int64 row of ``features`` for each face (features_on=
+            'face') or vertex ('vertex'), e.g. the strand of each face: ``features`` is then any
+            (R, C) table and no (F, C) copy is made.
         occluder_verts, occluder_faces: optional opaque mesh (world frame) that hides faces behind it.
         background: (C,) feature of the background (zeros by default).
         znear, zfar: depth range of z_inv, scene units (official: 0.1, 10).
@@ -209,7 +230,8 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
         raise ValueError(f"soft_rasterize: bad settings faces_per_pixel={faces_per_pixel}, blur_radius={blur_radius}, "
                          f"sigma={sigma}, gamma={gamma}, znear={znear}, zfar={zfar}")
     faces = faces.long()
-    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "soft_rasterize")
+    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "soft_rasterize",
+                               feature_index)
     C = 0 if feats is None else feats.shape[1]
     ndc_per_px = 2.0 / min(H, W)
     occ = None
@@ -245,10 +267,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
     if C:
         bg = (torch.zeros(C, dtype=feats.dtype, device=feats.device) if background is None
               else torch.as_tensor(background, dtype=feats.dtype, device=feats.device).reshape(C))
-        if on == "vertex":
-            c = (bw.unsqueeze(-1) * feats[fv]).sum(1)  # (M, C)
-        else:
-            c = feats[f]
+        c = _slot_features(feats, on, f, fv, bw, feature_index)  # (M, C)
         wc = w.view(-1)[flat].unsqueeze(-1) * c
         num = torch.zeros(HW, C, dtype=wc.dtype, device=wc.device).index_add(
             0, torch.div(flat, K, rounding_mode="floor"), wc)
@@ -266,7 +285,7 @@ def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
                    features: torch.Tensor | None = None, features_on: Literal["auto", "face", "vertex"] = "auto",
                    occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
                    background: torch.Tensor | None = None, perspective_correct: bool = False,
-                   max_pairs: int = 1 << 20) -> RasterOutput:
+                   feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20) -> RasterOutput:
     """Hard z-buffer rasterisation (K = 1, no blur): per pixel the nearest face containing its
     centre. ``features`` (H, W, C) are that face's features (barycentric interpolation of
     per-vertex ones), differentiable in the features and, through the barycentrics, in the
@@ -275,7 +294,8 @@ def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
     cam = camera_for_size(cam, (H, W))
     _check(verts_world, faces, cam, "hard_rasterize")
     faces = faces.long()
-    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "hard_rasterize")
+    feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "hard_rasterize",
+                               feature_index)
     C = 0 if feats is None else feats.shape[1]
     occ = None
     if occluder_verts is not None or occluder_faces is not None:
@@ -293,7 +313,7 @@ def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
     if C:
         bg = (torch.zeros(C, dtype=feats.dtype, device=feats.device) if background is None
               else torch.as_tensor(background, dtype=feats.dtype, device=feats.device).reshape(C))
-        c = (bw.unsqueeze(-1) * feats[fv]).sum(1) if on == "vertex" else feats[f]
+        c = _slot_features(feats, on, f, fv, bw, feature_index)
         out_feat = bg.expand(HW, C).contiguous().index_put((flat,), c)
     else:
         out_feat = verts_world.new_zeros(HW, 0)

@@ -58,12 +58,14 @@ def render_strands(strands: torch.Tensor, cam: CameraBatch, image_size: tuple[in
     verts, faces, face_strand, _ = strand_quads(strands, cam, half_width)
     kw = dict(soft_kwargs)
     if features is not None:
-        if features.dim() == 3 and features.shape[:2] == (N, L):
-            kw["features"] = features.unsqueeze(2).expand(N, L, 2, features.shape[-1]).reshape(N * L * 2, -1)
+        if features.dim() == 3 and features.shape[:2] == (N, L):  # vertex (i L + j) 2 + s reads point i L + j
+            kw["features"] = features.reshape(N * L, -1)
             kw["features_on"] = "vertex"
+            kw["feature_index"] = torch.div(torch.arange(N * L * 2, device=strands.device), 2, rounding_mode="floor")
         elif features.dim() == 2 and features.shape[0] == N:
-            kw["features"] = features[face_strand]
+            kw["features"] = features
             kw["features_on"] = "face"
+            kw["feature_index"] = face_strand
         else:
             raise ValueError(f"render_strands: features must be (N={N}, L={L}, C) or (N={N}, C), "
                              f"got {tuple(features.shape)}")
@@ -114,9 +116,10 @@ def render_orientations(strands: torch.Tensor, cam: CameraBatch, image_size: tup
     cam = camera_for_size(cam, image_size)
     verts, faces, face_strand, face_segment = strand_quads(strands, cam, half_width)
     theta_seg = projected_segment_angles(strands, cam)  # (N, L-1)
-    theta_face = theta_seg[face_strand, face_segment]
-    feats = torch.cat([theta_face[:, None], orientation_channels(theta_face)], 1)  # (F, 5)
-    out = hard_rasterize(verts, faces, cam, image_size, features=feats, features_on="face", max_pairs=max_pairs,
+    theta = theta_seg.reshape(-1)
+    feats = torch.cat([theta[:, None], orientation_channels(theta)], 1)  # (N (L-1), 5) per segment
+    out = hard_rasterize(verts, faces, cam, image_size, features=feats, features_on="face",
+                         feature_index=face_strand * (L - 1) + face_segment, max_pairs=max_pairs,
                          **_occluder_args(occluder))
     return OrientationRender(channels=out.features[..., 1:], angle=out.features[..., 0], mask=out.silhouette,
                              depth=out.depth, face_idx=out.face_idx[..., 0])

@@ -159,3 +159,74 @@ def test_coarse_table_columns_and_missing_values(tmp_path):
     bad.write_text(json.dumps({"subject": "x"}))
     with pytest.raises(ValueError, match="missing key"):
         write_coarse_table([bad], tmp_path / "d.csv", tmp_path / "d.md", tmp_path / "d.tex")
+
+
+def test_evaluate_coarse_end_to_end_on_a_perfect_backend(tmp_path):
+    """A synthetic subject whose grids are its own ground truth: every figure near its ideal, NaN where
+    nothing can be measured (no Gabor maps), and the metrics file holds exactly the table's columns."""
+    import json
+
+    from hairlib.coarse.evaluate import evaluate_coarse_details, write_metrics
+    from hairlib.coarse.grids import save_grid
+    from hairlib.io.scene import write_scene
+    from hairlib.io.strands import write_strands
+    from hairlib.io.strandset import StrandSet
+    from hairlib.surface.config import PROFILES
+    from hairlib.surface.extract import extract_surface
+    from hairlib.surface.isosurface import join_meshes
+    from hairlib.surface.visibility import render_first_hit
+
+    # GT: 4000 radial strands from r = 0.1 to 0.12 on the upper hemisphere of a head sphere r = 0.1
+    d = on_sphere(8000, 1.0, seed=4)
+    d = d[d[:, 1] > 0.05][:4000]
+    strands = StrandSet.from_array(np.stack([d * r for r in np.linspace(0.1, 0.12, 6)], 1).astype(np.float32))
+    n, half = 64, 0.16
+    ax = np.linspace(-half, half, n)
+    X = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1)
+    r = np.linalg.norm(X, axis=-1)
+    cone = 0.05 - X[..., 1] / np.maximum(r, 1e-9)  # the strands' directions: y / r > 0.05
+    hair_sdf = np.maximum(np.maximum(r - 0.121, 0.098 - r), cone * r).astype(np.float32)  # GT depth ~ the tips
+    beta = (X / np.maximum(r, 1e-9)[..., None]).astype(np.float32)  # radial: the GT tangent
+    coarse = tmp_path / "coarse"
+    save_grid(coarse / "hair_sdf.npz", hair_sdf, [-half] * 3, [half] * 3, beta)
+    save_grid(coarse / "bust_sdf.npz", (r - 0.1).astype(np.float32), [-half] * 3, [half] * 3)
+    (coarse / "config.json").write_text(json.dumps({"holdout": [1, 4]}))
+    hair_m, bust_m = sdf_mesh(SDFGrid(torch.as_tensor(hair_sdf), torch.full((3,), -half), torch.full((3,), half))), \
+        trimesh.creation.icosphere(subdivisions=5, radius=0.1)
+    joined, nh = join_meshes(hair_m, bust_m)
+    cams = [camera((0.7 * math.sin(a), 0.2, 0.7 * math.cos(a)), size=64, fov=30.0) for a in np.linspace(0, 6.28, 6, False)]
+    hm, bm, depths = [], [], []
+    for cam in cams:
+        face, depth = render_first_hit(joined, cam)
+        hm.append(((face >= 0) & (face < nh)).astype(np.float32))
+        bm.append((face >= nh).astype(np.float32))
+        depths.append(depth)
+    scene = tmp_path / "scene"
+    write_scene(scene, images=[np.zeros((64, 64, 3), np.uint8)] * 6, cameras=cams, hair_masks=hm, bust_masks=bm,
+                scale_mat=np.diag([0.2, 0.2, 0.2, 1.0]))
+    (scene / "gt" / "depth").mkdir(parents=True)
+    for i, dep in enumerate(depths):
+        np.savez(scene / "gt" / "depth" / f"{i:03d}.npz", depth=dep)
+    write_strands(scene / "gt" / "strands.hair", strands)
+    bust_m.export(scene / "gt" / "bust.obj")
+    head = tmp_path / "head"
+    head.mkdir()
+    np.savez(head / "scalp_uv.npz", vertices=bust_m.vertices, faces=bust_m.faces, uv=np.zeros((len(bust_m.vertices), 2)))
+    (head / "transform.json").write_text(json.dumps({"model_to_world": np.eye(4).tolist()}))
+    (tmp_path / "surface").mkdir()
+    extract_surface(coarse, scene, head, tmp_path / "surface", PROFILES["test"])
+
+    m, details = evaluate_coarse_details(coarse, tmp_path / "surface", scene, None, subject="toy")
+    assert list(m) == list(COLUMNS) and m["subject"] == "toy"
+    assert details["iou_views"] == ["001", "004"]
+    assert m["hair_iou"] > 0.97 and m["bust_iou"] > 0.97  # the GT masks are these meshes' own renders
+    assert m["bust_chamfer_mm"] < 0.5
+    assert m["coverage"] > 0.99
+    assert m["orient_median_deg"] < 3.0
+    assert m["surface_recall"] > 0.95 and m["surface_precision"] > 0.9
+    assert 0.0 <= m["tightness"] < 0.1
+    assert math.isnan(m["gabor_median_deg"])
+    out = write_metrics(m, tmp_path / "eval" / "metrics.json", details)
+    saved = json.loads(out.read_text())
+    assert list(saved) == list(COLUMNS) and saved["gabor_median_deg"] is None
+    assert (tmp_path / "eval" / "metrics_details.json").is_file()

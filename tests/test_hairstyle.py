@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -235,11 +234,8 @@ def test_bad_params(head):
 def test_strand_counts_1k_and_50k(head, mesh):
     small = generate_hairstyle(head, HairstyleParams(num_strands=1000, num_points=100, seed=11))
     assert small.num_strands == 1000 and small.is_uniform and int(small.counts[0]) == 100
-    t0, c0 = time.perf_counter(), time.process_time()
+    # its time is a benchmark's business (benchmarks/bench_hairstyle.py), not this test's
     big = generate_hairstyle(head, HairstyleParams(style="wavy", length="long", num_strands=50_000, seed=11))
-    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
-    print(f"\n50k strands x 100 points (wavy, long): {elapsed:.1f} s wall, {cpu:.1f} s CPU")
     assert big.num_strands == 50_000 and big.points.shape == (5_000_000, 3)
-    assert elapsed < 90.0  # ~30 s on 2 shared cores
     sample = big.as_array()[::50].reshape(-1, 3).astype(np.float64)
     assert not mesh.contains(sample).any()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -25,11 +24,9 @@ def head() -> HeadModel:
     return template_head()
 
 
-def test_build_fast_and_deterministic(head):
-    t0 = time.perf_counter()
+def test_build_deterministic(head):
+    """Two builds agree exactly (the build time is measured by benchmarks/bench_hairstyle.py)."""
     again = build_template_head()
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 15.0, f"template build took {elapsed:.1f} s"  # ~1.2 s unloaded
     assert np.array_equal(again.v_template, head.v_template) and np.array_equal(again.f, head.f)
     assert np.array_equal(again.lmk_faces_idx, head.lmk_faces_idx)
 

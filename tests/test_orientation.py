@@ -343,9 +343,11 @@ def test_strand_orientation_gt_known_lines():
         strand_orientation_gt(st.points, st.counts[:-1], cam, depth)
 
 
-def test_synthetic_subject_against_gt_strands(tmp_path: Path):
-    """Gabor angles vs projected GT strand directions (``strand_orientation_gt``) on the hair
-    pixels of a rendered straight-hair subject: issue #3's target is a median under 10 deg.
+def test_regression_guard_synthetic_subject_against_gt_strands(tmp_path: Path):
+    """Regression guard, not a target test: Gabor angles vs projected GT strand directions
+    (``strand_orientation_gt``) on the hair pixels of a rendered straight-hair subject, bounded just
+    above the measured values. Issue #3's target (a median under 10 deg) is measured by
+    benchmarks/bench_orientation_synthetic.py (benchmarks/reports/orientation_synthetic.md).
 
     What limits it (benchmarks/bench_orientation_synthetic.py, 256 px, 4 views): Monte-Carlo
     pixel noise of the sub-pixel strands, not the GT or the filters: straight hair went from

@@ -4,4 +4,4 @@ from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
 evaluate(snakemake.input.pred, snakemake.input.scene, snakemake.wildcards.subject, snakemake.wildcards.method,
-         snakemake.output.csv, dict(snakemake.params.settings))
+         snakemake.output.csv, dict(snakemake.params.settings), threads=snakemake.threads)

@@ -52,6 +52,16 @@ TIDY_COLUMNS: tuple[str, ...] = (
     "chamfer_pred_to_gt_mm", "chamfer_gt_to_pred_mm", "chamfer_mm",
 )
 METRIC_COLUMNS: tuple[str, ...] = ("d_mm", "a_deg", "precision", "recall", "fscore")
+_WORKERS = 2  # threads of the two-sided search and the KD-tree ball queries (set_workers)
+
+
+def set_workers(threads: int | None) -> None:
+    """Threads of the metric's searches (rule ``evaluate_strands`` passes its ``threads``); None: 2.
+    The figures do not depend on it (each query's answer is exact)."""
+    global _WORKERS
+    _WORKERS = 2 if threads is None else max(1, int(threads))
+
+
 _CHUNK = 1 << 18  # query points per KD-tree call (two calls run at a time): bounds memory to ~200 MB
 
 
@@ -210,7 +220,7 @@ def _search(qp: np.ndarray, qt: np.ndarray, tg: _Targets, thresholds: tuple[tupl
 
     # two chunks at a time: the KD-tree queries are parallel already, the numpy tests around them
     # are not; chunks write disjoint rows of ``correct`` / ``nn`` (``hits`` only ever gets True)
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
         list(pool.map(chunk, range(0, n, _CHUNK)))
     return correct, nn, None if hits is None else hits[:m]
 
@@ -246,7 +256,7 @@ def _ball(tg: _Targets, p: np.ndarray, t: np.ndarray, d_m: np.ndarray, cos_a: np
           hits: np.ndarray | None) -> np.ndarray:
     """(n, T) correctness of the last undecided points from every target point within ``r``."""
     tp, tt = tg.points, tg.tangents
-    lists = tg.ball_tree.query_ball_point(p, r, workers=-1, return_sorted=False)
+    lists = tg.ball_tree.query_ball_point(p, r, workers=_WORKERS, return_sorted=False)
     lengths = np.fromiter((len(nb) for nb in lists), dtype=np.int64, count=len(lists))
     flat = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64, count=int(lengths.sum()))
     rows = np.repeat(np.arange(len(p)), lengths)
@@ -320,7 +330,7 @@ def _evaluate(pred: StrandSet, gt: StrandSet, cfg: StrandMetricConfig) -> tuple[
 
     # the two sides are independent until the search: prepare them and build their trees on two
     # threads (numpy and the KD-tree builds release the GIL)
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    with ThreadPoolExecutor(max_workers=_WORKERS) as pool:
         fp, fg = pool.submit(side, pred, "pred", 0), pool.submit(side, gt, "gt", 1)
         (pp, pt), (gp, gt_t) = fp.result(), fg.result()
         _check_frames(pp, gp, max(d for d, _ in thr) * 1e-3)

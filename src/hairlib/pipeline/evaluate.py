@@ -59,23 +59,24 @@ def baseline(scene_dir: str | Path, method: str, out: str | Path, *, offset_mm: 
 
 
 def evaluate(pred_path: str | Path, gt_path: str | Path, subject: str, method: str, out_csv: str | Path,
-             settings: Any = None):
+             settings: Any = None, *, threads: int | None = None):
     """Rule ``evaluate_strands``: precision / recall / F-score and Chamfer of one prediction.
 
     ``gt_path`` may be a strands file or a scene folder holding ``gt/strands.*``. ``settings``: a
     :class:`hairlib.metrics.config.StrandMetricConfig` or a dict of its fields (unset: its
-    defaults); written as ``<out_csv stem>.config.json``.
+    defaults); written as ``<out_csv stem>.config.json``. ``threads``: the searches' worker threads.
     Returns the tidy table it wrote.
     """
     from ..io.strands import read_strands
     from ..metrics.config import StrandMetricConfig
-    from ..metrics.strands import evaluate_strands
+    from ..metrics.strands import evaluate_strands, set_workers
     from ..stage_config import write_config
 
     gt_path = Path(gt_path)
     if gt_path.is_dir():
         gt_path = find_gt_strands(gt_path)
     cfg = resolve_config(dict(settings or {}), StrandMetricConfig, "evaluation")
+    set_workers(threads)  # the rule's threads
     write_config(cfg, Path(out_csv).with_suffix(".config.json"))
     pred, gt = read_strands(pred_path), read_strands(gt_path)
     log.info("evaluating %s (%d strands) against %s (%d strands)", pred_path, pred.num_strands, gt_path, gt.num_strands)

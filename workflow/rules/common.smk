@@ -194,6 +194,29 @@ def mask_options(sid):
     return {}
 
 
+def head_inputs(wildcards):
+    """Inputs of rule head: the landmarks for head.backend 'landmarks', the head mesh (config key
+    head.mesh, '{subject}' replaced) for 'mesh' (issue #13)."""
+    inputs = {"scene": f"results/{wildcards.subject}/scene", "masks": f"results/{wildcards.subject}/masks"}
+    if config["head"].get("backend", "landmarks") == "mesh":
+        if not config["head"].get("mesh"):
+            raise ValueError("config key 'head.mesh': required with head.backend 'mesh'")
+        inputs["mesh"] = config["head"]["mesh"].replace("{subject}", wildcards.subject)
+    else:
+        inputs["landmarks"] = f"results/{wildcards.subject}/landmarks"
+    return inputs
+
+
+def surface_config(wildcards):
+    """The resolved SurfaceConfig of a subject as a plain dict (profile, then subjects[<id>].surface)."""
+    sid = wildcards.subject
+    return stage_params("surface", dict(SUBJECTS[sid].get("surface") or {}), f"subjects[{sid}].surface")
+
+
+# synthetic subjects carry every ground truth Stage I's figures need (strands, bust, depth maps, masks)
+COARSE_EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if SUBJECTS[sid]["kind"] == "synthetic"]
+
+
 def evaluation_settings():
     """The metric part of the EvaluationConfig (StrandMetricConfig's fields): what rule
     evaluate_strands depends on (a changed baseline offset does not rerun the metrics)."""

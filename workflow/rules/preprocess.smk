@@ -41,19 +41,6 @@ rule landmarks:
         "../scripts/landmarks.py"
 
 
-def head_inputs(wildcards):
-    """Inputs of rule head: the landmarks for backend 'landmarks', the head mesh (config key
-    head.mesh, '{subject}' replaced) for backend 'mesh'."""
-    inputs = {"scene": f"results/{wildcards.subject}/scene", "masks": f"results/{wildcards.subject}/masks"}
-    if config["head"].get("backend", "landmarks") == "mesh":
-        if not config["head"].get("mesh"):
-            raise ValueError("config key 'head.mesh': required with head.backend 'mesh'")
-        inputs["mesh"] = config["head"]["mesh"].replace("{subject}", wildcards.subject)
-    else:
-        inputs["landmarks"] = f"results/{wildcards.subject}/landmarks"
-    return inputs
-
-
 rule head:
     input:
         unpack(head_inputs),

@@ -1,12 +1,6 @@
 # The visible hair surface S (rule visible_surface, issue #13) and Stage I's figures against the
 # ground truth of synthetic subjects (rules coarse_metrics, coarse_table).
-COARSE_EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if SUBJECTS[sid]["kind"] == "synthetic"]
-
-
-def surface_config(wildcards):
-    """The resolved SurfaceConfig of a subject as a plain dict (profile, then subjects[<id>].surface)."""
-    sid = wildcards.subject
-    return stage_params("surface", dict(SUBJECTS[sid].get("surface") or {}), f"subjects[{sid}].surface")
+# (helpers surface_config and COARSE_EVAL_SUBJECTS live in common.smk)
 
 
 rule visible_surface:

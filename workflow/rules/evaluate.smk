@@ -19,6 +19,7 @@ rule baseline:
     threads: 1
     resources:
         mem_mb=2000,
+        runtime=10,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/baseline.py"
 
@@ -39,6 +40,7 @@ rule evaluate_strands:
     threads: workflow.cores
     resources:
         mem_mb=8000,
+        runtime=60,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/evaluate_strands.py"
 
@@ -59,5 +61,6 @@ rule tables:
     threads: 1
     resources:
         mem_mb=1000,
+        runtime=10,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/tables.py"

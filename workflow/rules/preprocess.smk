@@ -17,6 +17,7 @@ rule orientation:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        runtime=30,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/orientation.py"
 
@@ -37,6 +38,7 @@ rule landmarks:
     threads: 1
     resources:
         mem_mb=2000,
+        runtime=30,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/landmarks.py"
 
@@ -57,6 +59,7 @@ rule head:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        runtime=30,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/head.py"
@@ -79,6 +82,7 @@ rule masks:
     threads: 1
     resources:
         mem_mb=2000,
+        runtime=30,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/masks.py"
@@ -98,6 +102,7 @@ rule segnet:
     threads: 1  # OpenMP spin: 1 thread trained ~16x faster than 2 on the shared 2-core CPU (train_segnet)
     resources:
         mem_mb=6000,
+        runtime=240,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/segnet.py"

@@ -16,6 +16,7 @@ rule strand_dataset:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        runtime=60,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/strand_dataset.py"
 
@@ -36,6 +37,7 @@ rule strand_vae:
     threads: workflow.cores
     resources:
         mem_mb=6000,
+        runtime=720,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/strand_vae.py"
@@ -57,6 +59,7 @@ rule hairstyle_textures:
     threads: workflow.cores
     resources:
         mem_mb=6000,
+        runtime=120,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/hairstyle_textures.py"
@@ -79,6 +82,7 @@ rule diffusion_prior:
     threads: workflow.cores
     resources:
         mem_mb=8000,
+        runtime=720,  # minutes, the time limit asked of a cluster
         gpu=1,
     script:
         "../scripts/diffusion_prior.py"

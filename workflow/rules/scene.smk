@@ -16,6 +16,7 @@ rule synthetic_subject:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        runtime=60,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/synthetic_subject.py"
 
@@ -37,6 +38,7 @@ rule import_scene:
     threads: 1
     resources:
         mem_mb=2000,
+        runtime=30,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/import_scene.py"
 
@@ -56,6 +58,7 @@ rule synthetic_video:
     threads: workflow.cores
     resources:
         mem_mb=4000,
+        runtime=60,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/synthetic_video.py"
 
@@ -78,6 +81,7 @@ rule frames:
     threads: 1
     resources:
         mem_mb=4000,
+        runtime=30,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/frames.py"
 
@@ -100,5 +104,6 @@ rule colmap:
     threads: workflow.cores
     resources:
         mem_mb=8000,
+        runtime=120,  # minutes, the time limit asked of a cluster
     script:
         "../scripts/colmap.py"

@@ -1,6 +1,7 @@
 # Default configuration of `make run`: three synthetic subjects generated on the fly, each
-# with ground truth, scored by the strand metrics. Every key and its default is documented
-# in workflow/schemas/config.schema.yaml; sizes come from the profile (hairlib/profiles.py).
+# with ground truth, scored by the strand metrics. Every key is documented in
+# workflow/schemas/config.schema.yaml; a stage's defaults are its typed config's, one per profile
+# (hairlib.profiles.STAGES, e.g. hairlib.synth.config, hairlib.metrics.config).
 profile: preview        # test | preview | paper
 device: auto            # auto | cpu | cuda | cuda:N | mps
 subjects:

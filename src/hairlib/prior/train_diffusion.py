@@ -153,7 +153,9 @@ def train_diffusion_prior(textures_npz: str | Path, vae_path: str | Path | None,
     dcfg = config if config is not None else diffusion_config(profile)
     dcfg = override(dcfg, {**(overrides or {}), **({} if seed is None else {"seed": int(seed)})}, "diffusion")
     seed = int(dcfg.seed)
-    cfg = as_dict(dcfg, profile if config is None else None)
+    # the report names the profile this config is (with the seed set aside), else "custom"
+    label = next((p for p, c in DIFFUSION_PROFILES.items() if override(c, {"seed": seed}, "diffusion") == dcfg), None)
+    cfg = as_dict(dcfg, label)
     dev = configure_torch(device, num_threads)
     write_config(dcfg, Path(out_dir) / "config.json")
     out = Path(out_dir)

@@ -26,7 +26,7 @@ class CoarseConfig:
     """seed of every random draw (rays, head samples, initialisation)."""
 
     # ------------------------------------------------------------------ schedule
-    iterations: int = 1500
+    iterations: int = 600
     """optimisation steps."""
     images_per_batch: int = 16
     """views drawn per step (the paper: 32)."""
@@ -40,13 +40,13 @@ class CoarseConfig:
     """linear learning-rate warm-up steps (the paper: 5000)."""
     lr_final: float = 0.05
     """cosine decay ends at lr x lr_final (the paper: 0.05)."""
-    cos_anneal: int = 300
+    cos_anneal: int = 200
     """steps over which NeuS's cosine annealing ratio goes 0 -> 1 (0: off from the start)."""
 
     # ------------------------------------------------------------------ sampling
-    n_samples: int = 32
+    n_samples: int = 24
     """uniform samples per ray (the paper: 64)."""
-    n_importance: int = 32
+    n_importance: int = 24
     """importance samples per ray, over ``up_sample_steps`` steps (the paper: 64)."""
     up_sample_steps: int = 2
     """hierarchical up-sampling steps on the blended opacity of both SDFs (the paper: 4)."""
@@ -93,6 +93,10 @@ class CoarseConfig:
     """radius of the initial sphere of both SDFs (geometric initialisation), unit frame."""
     init_inv_s: float = 20.0
     """initial NeuS sharpness s (learned, as exp(10 v))."""
+    inv_s_floor_end: float = 200.0
+    """s is kept above a floor rising geometrically from ``init_inv_s`` to this value over training
+    (short CPU schedules: s learned alone stays near its start for hundreds of steps and leaves the
+    surfaces translucent); 0 disables the floor (the paper profile: s learned only, as NeuS)."""
 
     # ------------------------------------------------------------------ losses (supplement weights)
     w_color: float = 1.0
@@ -118,7 +122,7 @@ class CoarseConfig:
     """Adam learning rate of the pose corrections (axis-angle rad, unit-frame translation)."""
 
     # ------------------------------------------------------------------ views
-    holdout: tuple[int, ...] = (3, 11)
+    holdout: tuple[int, ...] = (2, 10)
     """view indices held out of training for validation renders and IoU."""
     min_views: int = 4
     """fewer usable training views than this stops the subject with a ValueError."""
@@ -128,7 +132,7 @@ class CoarseConfig:
     """resolution of the exported SDF grids and marching-cubes meshes (the paper: 256)."""
     render_stride: int = 1
     """validation renders every ``render_stride`` pixels."""
-    checkpoint_every: int = 250
+    checkpoint_every: int = 100
     log_every: int = 50
     val_every: int = 0
     """held-out IoU every this many steps into metrics.json's curve (0: only at the end)."""
@@ -159,6 +163,8 @@ class CoarseConfig:
         for key in ("lr", "lr_grid", "lr_pose", "init_inv_s", "head_gamma", "init_radius"):
             if not getattr(self, key) > 0:
                 bad(key, f"must be > 0, got {getattr(self, key)}")
+        if self.inv_s_floor_end < 0:
+            bad("inv_s_floor_end", f"must be >= 0, got {self.inv_s_floor_end}")
         for key in ("lr_final", "refine_until", "dir_start"):
             if not 0 <= getattr(self, key) <= 1:
                 bad(key, f"must be in [0, 1], got {getattr(self, key)}")
@@ -176,6 +182,13 @@ class CoarseConfig:
     def rays_per_step(self) -> int:
         return self.images_per_batch * self.rays_per_image
 
+    def s_floor_at(self, step: int) -> float:
+        """The lower bound on NeuS's s at step ``step`` (0 when ``inv_s_floor_end`` is 0)."""
+        if self.inv_s_floor_end <= 0:
+            return 0.0
+        f = min(max(step / max(self.iterations - 1, 1), 0.0), 1.0)
+        return float(self.init_inv_s * (self.inv_s_floor_end / self.init_inv_s) ** f)
+
     def grid_res_at(self, step: int) -> int:
         """The SDF grid resolution in force at optimisation step ``step`` (0-based)."""
         level = sum(step >= int(round(f * self.iterations)) for f in self.grid_upsample_at)
@@ -188,7 +201,7 @@ CoarseConfig.validate(PREVIEW)
 TEST = replace(
     PREVIEW, iterations=60, images_per_batch=4, rays_per_image=32, n_samples=16, n_importance=8, up_sample_steps=1,
     warmup=5, cos_anneal=20, grid_res=(16, 24), grid_upsample_at=(0.5,), feature_dim=4, feature_res=16,
-    colour_hidden=16, colour_layers=1, head_samples=64, sphere_trace_steps=8, holdout=(1,), min_views=2,
+    colour_hidden=16, colour_layers=1, head_samples=64, sphere_trace_steps=8, holdout=(1,), min_views=2, inv_s_floor_end=60.0,
     export_resolution=32, render_stride=2, checkpoint_every=20, log_every=10, carve_resolution=24,
     mlp_hidden=32, mlp_layers=4, mlp_skip=2, mlp_feature=16, colour_mlp_hidden=32, colour_mlp_layers=2,
     pe_hair=4, pe_bust=3,
@@ -202,7 +215,7 @@ PAPER = replace(
     n_importance=64, up_sample_steps=4, warmup=5000, cos_anneal=50_000, lr=5e-4, export_resolution=256,
     checkpoint_every=5000, log_every=500, val_every=25_000, carve=False, grid_res=(96, 256),
     grid_upsample_at=(0.2,), feature_res=128, feature_dim=12, colour_hidden=128, colour_layers=3,
-    head_samples=4096, dir_start=0.0, holdout=(), render_stride=1, chunk=4096,
+    head_samples=4096, dir_start=0.0, holdout=(), render_stride=1, chunk=4096, inv_s_floor_end=0.0,
 )
 
 PROFILES = {"test": TEST, "preview": PREVIEW, "paper": PAPER}

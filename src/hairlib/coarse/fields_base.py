@@ -41,9 +41,12 @@ class CoarseFields(nn.Module):
         # NeuS: s = exp(10 v), v learned
         self.variance = nn.Parameter(torch.tensor(float(torch.log(torch.tensor(init_inv_s))) / 10.0))
 
+    #: a lower bound on s set by the trainer each step (CoarseConfig.inv_s_floor_end; 0 = none)
+    s_floor: float = 0.0
+
     def inv_s(self) -> torch.Tensor:
-        """NeuS's sharpness s (scalar tensor), clamped to [1e-3, 1e5]."""
-        return torch.exp(self.variance * 10.0).clamp(1e-3, 1e5)
+        """NeuS's sharpness s (scalar tensor): exp(10 v), at least ``s_floor``, clamped to [1e-3, 1e5]."""
+        return torch.exp(self.variance * 10.0).clamp(max(1e-3, self.s_floor), 1e5)
 
     def prepare(self) -> None:
         """Called once per optimisation step (and before rendering) before any query; backends

@@ -102,6 +102,7 @@ class CoarseTrainer:
         self.guard.load_state_dict(info["extra"].get("guard", {}))
         self.curve = list(info["extra"].get("curve", []))
         self.step = info["step"]
+        self.fields.s_floor = self.cfg.s_floor_at(max(self.step - 1, 0))
         log.info("coarse: resumed from %s (step %d of %d)", info["path"], self.step, self.cfg.iterations)
         return self.step
 
@@ -175,6 +176,7 @@ class CoarseTrainer:
         """One optimisation step (``self.step`` -> ``self.step + 1``); raises TrainingDiverged on NaN."""
         cfg, step = self.cfg, self.step
         self._set_resolution(step)
+        self.fields.s_floor = cfg.s_floor_at(step)
         f = lr_factor(step, cfg)
         for g in self.opt.param_groups:
             g["lr"] = g["base_lr"] * (f if not g.get("pose") else float(step < cfg.refine_until * cfg.iterations))

@@ -8,7 +8,7 @@ strands x 100 points at 128, 256 and 512 px, per device, plus the issue's memory
 
 Each case runs in a fresh interpreter so that its peak memory is its own: CPU peak = growth of the
 process's maximum resident set over the case (after imports and scene building); CUDA peak =
-``torch.cuda.max_memory_allocated``. Timings: one warm-up call, then the median of ``--steps``
+``torch.cuda.max_memory_allocated``. Timings: one warm-up call (it holds the compile with --compiled yes), then the median of ``--steps``
 timed calls; wall and CPU seconds of the process (the CPU here is shared by several engineers: the
 load average is recorded beside each case). The scene: roots on the upper 60 % of a 0.1 m sphere,
 strands 0.25 m long falling outward and down with a small wave, camera 0.6 m away, focal 1.1 x size.
@@ -60,7 +60,7 @@ def head_scene(n_strands: int, n_points: int, size: int, device, seed: int = 0):
     return pts.to(device), cam, (sv.to(device), sf.to(device))
 
 
-def run_case(size: int, n_strands: int, steps: int, device_spec: str, threads: int) -> dict:
+def run_case(size: int, n_strands: int, steps: int, device_spec: str, threads: int, compiled: bool = False) -> dict:
     """One case in this interpreter: warm-up, ``steps`` timed forward + backward calls."""
     import resource
 
@@ -81,7 +81,7 @@ def run_case(size: int, n_strands: int, steps: int, device_spec: str, threads: i
     def call():
         sync()
         t0, c0 = time.perf_counter(), time.process_time()
-        out = render_strands(pts, cam, (size, size), HALF_WIDTH, app, occluder=bust)
+        out = render_strands(pts, cam, (size, size), HALF_WIDTH, app, occluder=bust, compiled=compiled)
         loss = out.silhouette.mean() + out.features.mean()
         sync()
         t1 = time.perf_counter()
@@ -94,7 +94,9 @@ def run_case(size: int, n_strands: int, steps: int, device_spec: str, threads: i
         full = float((out.face_idx[..., -1] >= 0).float().mean())
         return t1 - t0, t2 - t1, c2 - c0, cover, full
 
-    call()  # warm-up
+    t0 = time.perf_counter()
+    call()  # warm-up (holds the compile when compiled)
+    warmup_s = time.perf_counter() - t0
     runs = [call() for _ in range(steps)]
     med = lambda xs: sorted(xs)[len(xs) // 2]  # noqa: E731
     if device.type == "cuda":
@@ -102,7 +104,7 @@ def run_case(size: int, n_strands: int, steps: int, device_spec: str, threads: i
     else:
         peak_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024.0
     return {"size": size, "strands": n_strands, "points": 100, "faces": 2 * n_strands * 99, "device": str(device),
-            "threads": threads, "steps": steps, "forward_s": med([r[0] for r in runs]),
+            "threads": threads, "compiled": compiled, "warmup_s": warmup_s, "steps": steps, "forward_s": med([r[0] for r in runs]),
             "backward_s": med([r[1] for r in runs]), "total_s": med([r[0] + r[1] for r in runs]),
             "cpu_s_per_call": med([r[2] for r in runs]), "all_total_s": [r[0] + r[1] for r in runs],
             "covered_px_share": runs[0][3], "full_k_px_share": runs[0][4], "peak_memory_mb": peak_mb,
@@ -119,30 +121,33 @@ def main(argv=None) -> dict:
     ap.add_argument("--memory-strands", type=int, default=1900, help="the 8 GB target case at 512 px")
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--compiled", choices=["no", "yes", "both"], default="both",
+                    help="per-slot geometry through torch.compile (soft_rasterize(compiled=True))")
     ap.add_argument("--case", nargs=3, metavar=("SIZE", "STRANDS", "DEVICE"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.case:
-        print(json.dumps(run_case(int(a.case[0]), int(a.case[1]), a.steps, a.case[2], a.threads)))
+        print(json.dumps(run_case(int(a.case[0]), int(a.case[1]), a.steps, a.case[2], a.threads,
+                                  a.compiled == "yes")))
         return {}
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else []) if a.device == "all" else [a.device]
     cases = [(s, a.strands) for s in a.sizes] + [(512, a.memory_strands)]
     results = []
-    for dev in devices:
-        for size, n in cases:
-            load = os.getloadavg()[0]
-            cmd = [sys.executable, __file__, "--case", str(size), str(n), dev, "--steps", str(a.steps),
-                   "--threads", str(a.threads)]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode != 0:
-                raise RuntimeError(f"bench_raster case {size} px, {n} strands on {dev} failed:\n{res.stderr}")
-            r = json.loads(res.stdout.strip().splitlines()[-1])
-            r["load_avg_1min_before"] = load
-            if n == a.memory_strands and size == 512:
-                r["target"] = "1900 strands at 512 px within 8 GB"
-                r["within_8gb"] = r["peak_memory_mb"] < 8192
-            results.append(r)
-            print(f"{dev} {size:4d} px {n} strands: fwd {r['forward_s']:.2f} s bwd {r['backward_s']:.2f} s "
-                  f"(cpu {r['cpu_s_per_call']:.2f} s) peak {r['peak_memory_mb']:.0f} MB load {load:.1f}", flush=True)
+    modes = {"no": ["no"], "yes": ["yes"], "both": ["no", "yes"]}[a.compiled]
+    for dev, mode, (size, n) in ((d, m, c) for d in devices for m in modes for c in cases):
+        load = os.getloadavg()[0]
+        cmd = [sys.executable, __file__, "--case", str(size), str(n), dev, "--steps", str(a.steps),
+               "--threads", str(a.threads), "--compiled", mode]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"bench_raster case {size} px, {n} strands on {dev} failed:\n{res.stderr}")
+        r = json.loads(res.stdout.strip().splitlines()[-1])
+        r["load_avg_1min_before"] = load
+        if n == a.memory_strands and size == 512:
+            r["target"] = "1900 strands at 512 px within 8 GB"
+            r["within_8gb"] = r["peak_memory_mb"] < 8192
+        results.append(r)
+        print(f"{dev} compiled={mode} {size:4d} px {n} strands: fwd {r['forward_s']:.2f} s bwd {r['backward_s']:.2f} s "
+              f"(cpu {r['cpu_s_per_call']:.2f} s, warm-up {r['warmup_s']:.1f} s) peak {r['peak_memory_mb']:.0f} MB load {load:.1f}", flush=True)
     report = {"benchmark": "bench_raster", "command": "python benchmarks/bench_raster.py " + " ".join(argv or sys.argv[1:]),
               "machine": machine_info(torch=torch.__version__, cuda=torch.cuda.is_available()),
               "settings": {"faces_per_pixel": 16, "blur_radius": 1e-4, "sigma": 1e-5, "gamma": 1e-5,

@@ -86,7 +86,7 @@ def strand_quads(strands: torch.Tensor, cams: CameraBatch, half_width: float
 
 
 def strand_inside_edges(n_strands: int, n_points: int, device: torch.device | str | None = None) -> torch.Tensor:
-    """(F, 4, 2) vertex pairs: the ribbon outline edges that the inside distance of each face of
+    """(F, E, 2) vertex pairs (E = 3, or 4 for one-segment strands): the ribbon outline edges that the inside distance of each face of
     :func:`strand_faces` is measured to (``soft_rasterize(inside_edges=...)``).
 
     PyTorch3D measures a pixel's distance to the edges of its own triangle, so the quad's diagonal
@@ -103,5 +103,9 @@ def strand_inside_edges(n_strands: int, n_points: int, device: torch.device | st
     right = torch.stack([r0, r1], -1)
     cap0 = torch.where((j == 0)[..., None], torch.stack([l0, r0], -1), left)
     cap1 = torch.where((j == L - 2)[..., None], torch.stack([l1, r1], -1), right)
-    e = torch.stack([left, right, cap0, cap1], -2)  # (N, L-1, 4, 2)
-    return e.repeat_interleave(2, dim=1).reshape(-1, 4, 2)
+    if L > 2:  # a segment has at most one strand end: one cap slot (E = 3)
+        cap = torch.where((j == L - 2)[..., None], cap1, cap0)
+        e = torch.stack([left, right, cap], -2)
+    else:
+        e = torch.stack([left, right, cap0, cap1], -2)  # (N, L-1, 4, 2)
+    return e.repeat_interleave(2, dim=1).reshape(N * (L - 1) * 2, e.shape[-2], 2)

@@ -131,9 +131,9 @@ def _face_features(features: torch.Tensor | None, n_faces: int, n_verts: int,
 def _slot_features(feats, on, f, fv, bw, feature_index):
     """(M, C) features of the M slots: the face's row, or the barycentric mix of its vertices' rows."""
     if on == "vertex":
-        rows = fv if feature_index is None else feature_index[fv]
-        return (bw.unsqueeze(-1) * feats[rows]).sum(1)
-    return feats[f if feature_index is None else feature_index[f]]
+        rows = fv.reshape(-1) if feature_index is None else feature_index.index_select(0, fv.reshape(-1))
+        return (bw.unsqueeze(-1) * feats.index_select(0, rows).view(fv.shape[0], 3, -1)).sum(1)
+    return feats.index_select(0, f if feature_index is None else feature_index.index_select(0, f))
 
 
 def occluder_depth_map(occluder_verts: torch.Tensor, occluder_faces: torch.Tensor, cam: CameraBatch,
@@ -150,37 +150,72 @@ def occluder_depth_map(occluder_verts: torch.Tensor, occluder_faces: torch.Tenso
     return zb[:, 0].view(H, W)
 
 
-def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, inside_edges=None):
+def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, inside_edges=None,
+                  compiled=False):
     """Differentiable per-(pixel, slot) geometry for the valid slots of ``face_idx`` (HW, K):
     flat slot index, face, face vertices, signed squared distance (px^2), depth, barycentrics.
 
-    The per-face screen data (vertex uv and depth, outline edge ends) is packed into one (F, D)
-    table first and gathered once per slot: one contiguous gather forward, one index_add backward."""
+    A (D, U) table of (u, v, z) of the vertices and outline edge ends is built for the U faces that
+    occupy a slot, then read per slot with ``index_select`` (whose backward is a plain index_add,
+    unlike advanced indexing's sorting index_put)."""
     uv, z = _project(verts, cam)
     valid = face_idx >= 0
     flat = valid.view(-1).nonzero().squeeze(1)
-    f = face_idx.view(-1)[flat]
+    f = face_idx.view(-1).index_select(0, flat)
     pix = torch.div(flat, face_idx.shape[1], rounding_mode="floor")
     px = (pix % W).to(verts.dtype)
     py = torch.div(pix, W, rounding_mode="floor").to(verts.dtype)
-    ids = faces[f]  # (M, 3)
+    used = torch.zeros(faces.shape[0], dtype=torch.bool, device=faces.device)
+    used[f] = True
+    uf = used.nonzero().squeeze(1)  # (U,) faces in a slot, ascending
+    local = torch.empty(faces.shape[0], dtype=torch.int64, device=faces.device)
+    local[uf] = torch.arange(uf.numel(), device=faces.device)
+    vids = faces.index_select(0, uf)  # (U, 3)
     if inside_edges is not None:
-        ids = torch.cat([ids, inside_edges[f].reshape(f.shape[0], -1)], 1)  # (M, 3 + 2E)
-    g = torch.cat([uv, z[:, None]], 1)[ids].permute(2, 1, 0).contiguous()  # (3: u v z, 3 + 2E, M)
-    u_rows, v_rows, z_rows = (x.unbind(0) for x in g.unbind(0))  # unbind: one stack in backward
-    vx, vy, vz = u_rows[:3], v_rows[:3], z_rows[:3]
+        vids = torch.cat([vids, inside_edges.index_select(0, uf).reshape(uf.numel(), -1)], 1)  # (U, 3 + 2E)
+    n = vids.shape[1]
+    uvz = torch.cat([uv, z[:, None]], 1).T.contiguous()  # (3, V)
+    table = uvz.index_select(1, vids.T.reshape(-1)).view(3 * n, uf.numel())  # rows: u_0..u_n-1, v_..., z_...
+    rows = table.index_select(1, local.index_select(0, f))  # (3n, M)
+    n_edges = 0 if inside_edges is None else inside_edges.shape[1]
+    d_signed, zp, bw = _geometry_fn(compiled)(px, py, rows, n_edges, perspective_correct, clip)
+    return flat, f, faces.index_select(0, f), d_signed, zp, bw
+
+
+def slot_geometry(px: torch.Tensor, py: torch.Tensor, rows: torch.Tensor, n_edges: int, perspective_correct: bool,
+                  clip: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per slot: signed squared distance (px^2, negative inside), depth and barycentrics (M, 3).
+
+    rows: (3n, M) with n = 3 + 2 n_edges: u of the 3 vertices then of the edge ends, then v, then z.
+    Inside a face the distance is to its ``n_edges`` outline edges when given, else to its own edges."""
+    n = 3 + 2 * n_edges
+    u_rows, v_rows, z_rows = rows[:n], rows[n:2 * n], rows[2 * n:3 * n]
+    vx, vy, vz = (u_rows[0], u_rows[1], u_rows[2]), (v_rows[0], v_rows[1], v_rows[2]), (z_rows[0], z_rows[1], z_rows[2])
     b = barycentric(px, py, vx, vy)
     inside = (b[0] > 0) & (b[1] > 0) & (b[2] > 0)
     d2 = point_triangle_dist2(px, py, vx, vy)
-    if inside_edges is not None:  # inside: distance to the primitive's outline, not the triangle's
+    if n_edges:  # inside: distance to the primitive's outline, not the triangle's
         d_in = None
-        for e in range(inside_edges.shape[1]):
-            ax, ay, bx, by = u_rows[3 + 2 * e], v_rows[3 + 2 * e], u_rows[4 + 2 * e], v_rows[4 + 2 * e]
-            d = point_segment_dist2(px, py, ax, ay, bx, by)
+        for e in range(n_edges):
+            d = point_segment_dist2(px, py, u_rows[3 + 2 * e], v_rows[3 + 2 * e], u_rows[4 + 2 * e], v_rows[4 + 2 * e])
             d_in = d if d_in is None else torch.minimum(d_in, d)
         d2 = torch.where(inside, d_in, d2)
     zp, bw = interpolate_depth(b, vz, perspective_correct, clip)
-    return flat, f, ids[:, :3], torch.where(inside, -d2, d2), zp, torch.stack(bw, -1)
+    return torch.where(inside, -d2, d2), zp, torch.stack(bw, -1)
+
+
+_COMPILED: dict[str, object] = {}
+
+
+def _geometry_fn(compiled: bool):
+    """:func:`slot_geometry`, eager or through ``torch.compile(dynamic=True)`` (one fused kernel
+    forward and backward: about 5x faster on CPU, after a compile of about a minute, longer on a
+    loaded machine; the inductor cache keeps it across runs)."""
+    if not compiled:
+        return slot_geometry
+    if "geometry" not in _COMPILED:
+        _COMPILED["geometry"] = torch.compile(slot_geometry, dynamic=True)
+    return _COMPILED["geometry"]
 
 
 def _dense(flat: torch.Tensor, values: torch.Tensor, n: int, fill: float) -> torch.Tensor:
@@ -194,7 +229,8 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
                    occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
                    background: torch.Tensor | None = None, znear: float = 0.1, zfar: float = 10.0,
                    perspective_correct: bool = False, inside_edges: torch.Tensor | None = None,
-                   feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20) -> RasterOutput:
+                   feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20,
+                   compiled: bool = False) -> RasterOutput:
     """Soft-rasterise a triangle mesh seen by one camera (PyTorch3D semantics, module docstring).
 
     Args:
@@ -220,6 +256,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
             ribbon outline of :func:`hairlib.render.quads.strand_inside_edges` (no seam along the
             quad diagonals and segment joints). Selection and outside distances are unchanged.
         max_pairs: memory bound of the selection, in (face, pixel) candidate pairs per chunk.
+        compiled: run the per-slot geometry through ``torch.compile`` (see :func:`_geometry_fn`).
     Returns:
         RasterOutput (see its docstring).
     """
@@ -250,7 +287,8 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
         raise ValueError(f"soft_rasterize: inside_edges must be (F={faces.shape[0]}, E, 2), got "
                          f"{tuple(inside_edges.shape)}")
     flat, f, fv, d_px, zp, bw = _gather_pairs(verts_world, faces, cam, H, W, face_idx, perspective_correct,
-                                              blur_radius > 0, None if inside_edges is None else inside_edges.long())
+                                              blur_radius > 0, None if inside_edges is None else inside_edges.long(),
+                                              compiled)
     d = d_px * ndc_per_px ** 2  # squared NDC distance, negative inside
     p = torch.sigmoid(-d / sigma)
     n = HW * K

@@ -32,9 +32,12 @@ def _vae(path: str | None, profile: str):
         from hairlib.prior.config import VAE_PROFILES  # the lead's move of the profile tables
     except ImportError:
         from hairlib.prior.train_vae import VAE_PROFILES
+    import dataclasses
+
     p = VAE_PROFILES[profile]
     model = p["model"] if isinstance(p, dict) else p.model
-    return StrandVAE(dict(model)).eval()
+    model = dataclasses.asdict(model) if dataclasses.is_dataclass(model) else dict(model)
+    return StrandVAE({k: (list(v) if isinstance(v, tuple) else v) for k, v in model.items()}).eval()
 
 
 def decoder_throughput(vae, batches=(1900, 10000), steps: int = 5) -> dict:
@@ -65,17 +68,17 @@ def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, met
     unit = float(bounding_sphere(scene.scale_mat)[1]) * f
     head, verts = load_fitted_head(subject / "head")
     f_hair = load_grid(subject / "coarse" / "hair_sdf.npz")
-    D = None
     if diffusion:
         from hairlib.prior.train_diffusion import load_diffusion
 
         D = load_diffusion(diffusion, "cpu")
+    else:  # random weights of the profile's denoiser (the time depends on the architecture only)
+        from hairlib.prior.train_diffusion import build_model, resolve_profile
+
+        D = build_model(resolve_profile(profile), 0.5, vae.latent_dim, 1.0).eval()
     out = {}
     for m in methods:
         cfg = method_config(PROFILES[profile], m)
-        if cfg.losses.prior and D is None:
-            out[m] = "skipped: needs --diffusion"
-            continue
         inputs, dec = build_inputs(scene, subject / "coarse", subject / "surface", subject / "masks", head, verts,
                                    f_hair, vae, cfg, f, unit, "cpu")
         model = FineModel(cfg, inputs.render_modules)
@@ -105,7 +108,7 @@ def main() -> None:
     ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
     ap.add_argument("--subject", type=Path, help="subject folder (scene, head, masks, coarse, surface)")
     ap.add_argument("--vae", help="strand_vae.pt (default: random weights of the profile's architecture)")
-    ap.add_argument("--diffusion", help="diffusion.pt (methods with L_prior are skipped without it)")
+    ap.add_argument("--diffusion", help="diffusion.pt (default: random weights of the profile's architecture)")
     ap.add_argument("--methods", default="geom,mask,rgb,render_ns,fine_no_prior,fine")
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
@@ -113,9 +116,14 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     t0 = time.perf_counter()
+    m = torch.randn(2048, 2048)
+    n, wall, _ = timed_calls(lambda: m @ m, 3)
+    matmul_s = wall / n  # the machine's speed now (FINDINGS: 0.13 s on an idle 2-core host)
     vae = _vae(a.vae, a.profile)
-    rep = {"machine": machine_info(torch=torch.__version__, threads=a.threads), "profile": a.profile,
-           "vae": a.vae or "random weights, profile architecture", "decoder": decoder_throughput(vae)}
+    rep = {"machine": machine_info(torch=torch.__version__, threads=a.threads, matmul_2048_s=round(matmul_s, 3)),
+           "profile": a.profile,
+           "vae": a.vae or "random weights, profile architecture",
+           "diffusion": a.diffusion or "random weights, profile architecture", "decoder": decoder_throughput(vae)}
     print("decoder", rep["decoder"], flush=True)
     if a.subject:
         rep["iteration"] = iteration_times(a.subject, vae, a.diffusion, a.profile, a.methods.split(","), a.iters)

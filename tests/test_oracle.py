@@ -43,8 +43,9 @@ def test_bust_field_signed_distance_of_a_sphere() -> None:
     cfg = OracleConfig(resolution=48, margin=0.05, bust_samples=100_000)
     sdf, lo, hi = bust_field(sphere, cfg)
     g = _grid(sdf, lo, hi)
-    q = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.13, 0.0], [0.0, 0.0, -0.14]])
-    np.testing.assert_allclose(g.query(q).numpy(), [-0.1, -0.05, 0.03, 0.04], atol=0.004)
+    # (not the centre: trilinear interpolation blunts the distance field's apex there)
+    q = torch.tensor([[0.03, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.13, 0.0], [0.0, 0.0, -0.14]])
+    np.testing.assert_allclose(g.query(q).numpy(), [-0.07, -0.05, 0.03, 0.04], atol=0.004)
     v, f = marching_cubes_mesh(sdf, lo, hi)
     np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.1, atol=0.004)
     with pytest.raises(ValueError, match="zero crossing"):
@@ -71,7 +72,7 @@ def test_build_oracle_contract_folder(tmp_path) -> None:
         assert (out / name).is_file(), name
     assert (out / "renders").is_dir() and (out / "checkpoints").is_dir()
     m = json.loads((out / "metrics.json").read_text())
-    assert m["hair_inside_fraction_of_gt_points"] > 0.95  # GT points sit inside f_hair (radius 4 mm)
+    assert m["hair_inside_fraction_of_gt_points"] > 0.99  # GT points sit inside f_hair (effective radius)
     gh = load_grid(out / "hair_sdf.npz")
     assert gh.orientation is not None
     surf = write_visible_surface(root / "scene", out, root / "head", root / "surface", num_points=500)

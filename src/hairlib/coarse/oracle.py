@@ -42,7 +42,8 @@ class OracleConfig:
     resolution: int = 128
     """samples along the longest side of each grid (the others scaled to keep cubic voxels)."""
     strand_radius: float = 0.004
-    """f_hair = distance to the nearest GT strand minus this radius, metres (the hair volume's thickness)."""
+    """f_hair = distance to the nearest GT strand minus this radius, metres (the hair volume's thickness;
+    raised to half a voxel diagonal on coarse grids, see :func:`effective_radius`)."""
     margin: float = 0.02
     """margin around the strands' (bust's) bounding box, metres."""
     point_spacing: float = 0.001
@@ -114,6 +115,14 @@ def _dense_strand_points(strands, spacing: float) -> tuple[np.ndarray, np.ndarra
     return np.concatenate(pts), np.concatenate(tans)
 
 
+def effective_radius(cfg: OracleConfig, lo: np.ndarray, hi: np.ndarray) -> float:
+    """The radius subtracted from the distance: ``strand_radius``, raised to half a voxel diagonal
+    (0.87 voxel) so that every GT strand point stays inside the trilinearly interpolated f_hair (all
+    eight corners of its voxel then lie within the radius of it)."""
+    voxel = float((hi - lo).max()) / (cfg.resolution - 1)
+    return max(float(cfg.strand_radius), 0.87 * voxel)
+
+
 def hair_field(strands, cfg: OracleConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """f_hair and beta of a StrandSet (world, metres): sdf (Nx, Ny, Nz), orientation (..., 3), bbox_min, bbox_max."""
     pts, tans = _dense_strand_points(strands, cfg.point_spacing)
@@ -121,7 +130,7 @@ def hair_field(strands, cfg: OracleConfig) -> tuple[np.ndarray, np.ndarray, np.n
                               pts.max(0) + cfg.margin + cfg.strand_radius, cfg.resolution)
     X = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     d, i = cKDTree(pts).query(X, workers=cfg.workers)
-    sdf = (d - cfg.strand_radius).reshape(tuple(len(a) for a in axes)).astype(np.float32)
+    sdf = (d - effective_radius(cfg, lo, hi)).reshape(tuple(len(a) for a in axes)).astype(np.float32)
     beta = tans[i].reshape(sdf.shape + (3,)).astype(np.float32)
     return sdf, beta, lo, hi
 
@@ -235,7 +244,7 @@ def build_oracle(scene_dir: str | Path, head_dir: str | Path | None, out_dir: st
         gt_pts = torch.as_tensor(strands.points[:: max(1, len(strands.points) // 200_000)], dtype=torch.float32)
         metrics = {
             "backend": "oracle",
-            "hair_grid": list(sdf_h.shape), "hair_voxel_m": float((hi_h - lo_h).max() / (max(sdf_h.shape) - 1)),
+            "hair_grid": list(sdf_h.shape), "strand_radius_m": effective_radius(cfg, lo_h, hi_h), "hair_voxel_m": float((hi_h - lo_h).max() / (max(sdf_h.shape) - 1)),
             "bust_grid": list(sdf_b.shape), "bust_voxel_m": float((hi_b - lo_b).max() / (max(sdf_b.shape) - 1)),
             "hair_inside_fraction_of_gt_points": float((gh.query(gt_pts) < 0).float().mean()),
             "gt_points_inside_bust_fraction": float((gb.query(gt_pts) < -0.002).float().mean()),

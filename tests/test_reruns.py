@@ -135,7 +135,7 @@ def _snakemake(work: Path, *args: str) -> subprocess.CompletedProcess:
 
 def _planned_jobs(work: Path, cfg: str) -> list[tuple[str, str]]:
     """(rule, wildcards) of every job a dry run would run."""
-    out = _snakemake(work, "-n", "--configfile", cfg, "results/tables/strands.csv").stdout
+    out = _snakemake(work, "-n", "results/tables/strands.csv", "--configfile", cfg).stdout  # targets first
     jobs, rule = [], None
     for line in out.splitlines():
         m = re.match(r"^(?:localrule|rule) (\w+):", line.strip())
@@ -165,9 +165,10 @@ def test_changed_param_reruns_only_its_jobs(tmp_path):
            "subjects": [{"id": "s1", "kind": "multiview", "path": str(scene)}],
            "evaluation": {"baselines": ["gt", "gt_offset"], "offset_mm": 2.5}}
     (work / "a.yaml").write_text(yaml.safe_dump(cfg))
+    (work / "config.yaml").write_text(yaml.safe_dump(cfg))  # the Snakefile's own configfile
     cfg["evaluation"]["offset_mm"] = 3.0
     (work / "b.yaml").write_text(yaml.safe_dump(cfg))
-    _snakemake(work, "--configfile", "a.yaml", "results/tables/strands.csv")
+    _snakemake(work, "results/tables/strands.csv", "--configfile", "a.yaml")
     assert (work / "results" / "tables" / "strands.csv").is_file()
     assert _planned_jobs(work, "a.yaml") == []
     assert _planned_jobs(work, "b.yaml") == sorted([("baseline", "subject=s1, method=gt_offset"),

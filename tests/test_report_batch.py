@@ -128,12 +128,14 @@ def test_mixed_kinds_dry_run_and_summary(tmp_path: Path) -> None:
     snakefile = workflow_with_report(tmp_path)
     base = [SNAKEMAKE, "--snakefile", str(snakefile), "--directory", str(tmp_path), "--cores", "2"]
     targets = [f"results/{s}/masks" for s in ("syn", "mv", "h3", "vid")] + \
-              [f"results/report/{s}/views.png" for s in ("syn", "mv", "h3", "vid")]
+              [f"results/report/{s}/views.png" for s in ("syn", "mv", "h3", "vid")] + \
+              ["results/tables/h3ds.csv", "results/report/h3/coarse.png"]  # the H3DS protocol on Stage I
     p = subprocess.run(base + ["-n", *targets], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     out = p.stdout + p.stderr
     assert p.returncode == 0, out[-4000:]
     for rule, sid in (("synthetic_subject", "syn"), ("import_scene", "mv"), ("import_scene", "h3"),
-                      ("frames", "vid"), ("colmap", "vid")):
+                      ("frames", "vid"), ("colmap", "vid"), ("coarse", "h3"), ("h3ds_eval", "h3"),
+                      ("h3ds_table", None), ("report_coarse", "h3")):
         assert f"rule {rule}:" in out, rule
     for sid in ("syn", "mv", "h3", "vid"):
         assert f"results/report/{sid}/views.png" in out

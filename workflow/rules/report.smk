@@ -21,8 +21,7 @@ H3DS_SUBJECTS = [sid for sid in ids_of_kind("h3ds")] if has_rule("coarse") else 
 rule h3ds_eval:
     input:
         source=lambda wc: SUBJECTS[wc.subject]["path"],
-        hair="results/{subject}/coarse/hair.ply",
-        bust="results/{subject}/coarse/bust.ply",
+        coarse="results/{subject}/coarse",  # Stage I's folder: hair.ply, bust.ply (metres)
         head="results/{subject}/head",
     output:
         csv="results/{subject}/eval/h3ds_coarse.csv",
@@ -129,8 +128,7 @@ rule report_orientation:
 rule report_coarse:
     input:
         scene="results/{subject}/scene",
-        hair="results/{subject}/coarse/hair.ply",
-        bust="results/{subject}/coarse/bust.ply",
+        coarse="results/{subject}/coarse",
     output:
         png=report(f"{REPORT_DIR}/{{subject}}/coarse.png", caption="../report/coarse.rst",
                    category="{subject}", subcategory="Stage I", labels={"subject": "{subject}", "figure": "Stage I meshes"}),
@@ -290,7 +288,7 @@ EXPORT = config.get("export") or {}
 rule export_strands:
     input:
         strands="results/{subject}/fine/{method}/strands.hair",
-        bust_sdf="results/{subject}/coarse/bust_sdf.npz",
+        coarse="results/{subject}/coarse",  # bust_sdf.npz inside
         head="results/{subject}/head",
     output:
         export=directory("results/{subject}/export/{method}"),

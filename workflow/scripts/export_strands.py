@@ -7,5 +7,5 @@ from hairlib.pipeline.export import export_strands
 setup_logging(snakemake.log[0])
 scalp_uv = Path(snakemake.input.head) / "scalp_uv.npz"
 export_strands(snakemake.input.strands, snakemake.output.export, list(snakemake.params.formats),
-               bust_sdf=snakemake.input.bust_sdf, tolerance_mm=float(snakemake.params.tolerance_mm),
+               bust_sdf=f"{snakemake.input.coarse}/bust_sdf.npz", tolerance_mm=float(snakemake.params.tolerance_mm),
                scalp_uv=scalp_uv if scalp_uv.is_file() else None, bpy_venv=snakemake.params.bpy_venv)

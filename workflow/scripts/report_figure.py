@@ -12,7 +12,7 @@ elif kind == "masks":
 elif kind == "orientation":
     R.figure_orientation(inp.orientation, out)
 elif kind == "coarse":
-    R.figure_meshes(inp.scene, [inp.hair, inp.bust], out)
+    R.figure_meshes(inp.scene, [f"{inp.coarse}/hair.ply", f"{inp.coarse}/bust.ply"], out)
 elif kind == "strands":
     R.figure_strands(inp.scene, inp.strands, out, wc.method)
 elif kind == "fine_curves":

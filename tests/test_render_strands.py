@@ -173,3 +173,20 @@ def test_neural_renderer_fits_a_tiny_image():
         opt.step()
         losses.append(float(loss.detach()))
     assert losses[-1] < 0.7 * losses[0]
+
+
+def test_per_point_and_per_strand_features_agree():
+    """Per-point features constant along each strand blend to the per-strand result; a gradient
+    reaches each strand's features only through the pixels it covers."""
+    cam = pinhole(24, 24, 24.0)
+    strands = torch.cat([horizontal_strand(-0.3, 0.3, -0.061, 1.0, n=9), horizontal_strand(-0.3, 0.3, 0.083, 1.1, n=9)])
+    per_strand = torch.tensor([[0.2, 0.9, 0.4], [0.7, 0.1, 0.5]], dtype=torch.float64, requires_grad=True)
+    per_point = per_strand.detach()[:, None, :].expand(2, 9, 3).clone().requires_grad_()
+    a = render_strands(strands, cam, (24, 24), 0.02, per_strand)
+    b = render_strands(strands, cam, (24, 24), 0.02, per_point)
+    assert torch.allclose(a.features, b.features, atol=1e-12)
+    assert torch.allclose(a.silhouette, b.silhouette)
+    a.features[..., 0].sum().backward()
+    b.features[..., 0].sum().backward()
+    assert torch.allclose(per_point.grad.sum(1), per_strand.grad, atol=1e-9)
+    assert float(per_strand.grad[:, 0].min()) > 0 and float(per_strand.grad[:, 1:].abs().max()) == 0.0

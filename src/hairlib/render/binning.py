@@ -23,7 +23,8 @@ import math
 import torch
 
 Z_MIN = 1e-6  # faces with a vertex at depth <= Z_MIN (behind or on the camera plane) are culled
-AREA_MIN = 1e-10  # faces with |screen area| below this (px^2) are degenerate and not rasterised
+AREA_MIN = 1e-6  # faces with |screen area| below this (px^2, twice the area) are degenerate: not rasterised
+# (their barycentrics, and gradients, would blow up; a ribbon seen end-on)
 _ZBITS = 31
 _DEBUG = False
 

@@ -2,9 +2,11 @@
 # (backends grid | mlp | oracle; config key subjects[<id>].coarse, sizes from the profile).
 def coarse_config(wildcards):
     """The resolved Stage I config of a subject as a plain dict (the profile's CoarseConfig, the
-    global device, then the overrides of config key subjects[<id>].coarse)."""
+    global device, camera refinement on for video subjects (SfM poses), then the overrides of
+    config key subjects[<id>].coarse)."""
     sid = wildcards.subject
-    overrides = {"device": config["device"], **dict(SUBJECTS[sid].get("coarse") or {})}
+    overrides = {"device": config["device"], "refine_cameras": SUBJECTS[sid]["kind"] == "video",
+                 **dict(SUBJECTS[sid].get("coarse") or {})}
     return stage_params("coarse", overrides, f"subjects[{sid}].coarse")
 
 

@@ -58,30 +58,33 @@ def time_to_iou(data, cfg, every: int, device, out_dir: Path) -> dict:
 
     tr = CoarseTrainer(data, replace(cfg, log_every=every), out_dir / "run", device)
     points, reached = [], {}
-    t_val = 0.0
-    t0 = time.perf_counter()
+    t_val = c_val = 0.0
+    t0, c0 = time.perf_counter(), time.process_time()
 
     def on_log(step: int) -> None:
-        nonlocal t_val
-        t1 = time.perf_counter()
+        nonlocal t_val, c_val
+        t1, c1 = time.perf_counter(), time.process_time()
+        t_train, c_train = t1 - t0 - t_val, c1 - c0 - c_val
         v = validation(tr.fields, data, cfg, None)
         t_val += time.perf_counter() - t1
-        t_train = t1 - t0 - (t_val - (time.perf_counter() - t1))
-        points.append({"step": step, "train_s": round(t_train, 1), "hair_iou": round(v["hair_iou"], 4),
-                       "bust_iou": round(v["bust_iou"], 4)})
+        c_val += time.process_time() - c1
+        points.append({"step": step, "train_s": round(t_train, 1), "train_cpu_s": round(c_train, 1),
+                       "hair_iou": round(v["hair_iou"], 4), "bust_iou": round(v["bust_iou"], 4)})
         for name, ts, key in (("hair", HAIR_T, "hair_iou"), ("bust", BUST_T, "bust_iou")):
             for t in ts:
                 if v[key] >= t and f"{name}>={t}" not in reached:
-                    reached[f"{name}>={t}"] = {"step": step, "train_s": round(t_train, 1)}
+                    reached[f"{name}>={t}"] = {"step": step, "train_s": round(t_train, 1),
+                                               "train_cpu_s": round(c_train, 1)}
         print(f"bench_coarse: step {step}: hair IoU {v['hair_iou']:.3f}, bust IoU {v['bust_iou']:.3f}, "
               f"train {t_train:.0f} s", flush=True)
 
     tr.train(on_log=on_log)
     train_s = time.perf_counter() - t0 - t_val
+    train_cpu_s = time.process_time() - c0 - c_val
     t1 = time.perf_counter()
     export_fields(tr.fields, data, cfg, out_dir)
     final = validation(tr.fields, data, cfg, out_dir)
-    return {"train_s": round(train_s, 1), "export_and_render_s": round(time.perf_counter() - t1, 1),
+    return {"train_s": round(train_s, 1), "train_cpu_s": round(train_cpu_s, 1), "export_and_render_s": round(time.perf_counter() - t1, 1),
             "curve": points, "reached": reached, "final": final, "steps": tr.step}
 
 
@@ -141,26 +144,31 @@ def markdown(r: dict) -> str:
              f"Images {r['image_size'][1]} x {r['image_size'][0]}; training views {', '.join(r['views']['train'])}; "
              f"held out {', '.join(r['views']['val']) or 'none'}.", "",
              "## Rays per second, forward + backward", "",
-             "| backend | rays/step | samples/ray | s/step | rays/s |", "|---|---|---|---|---|"]
+             "| backend | rays/step | samples/ray | s/step (wall) | rays/s (wall) | CPU s/step | rays per CPU s |",
+             "|---|---|---|---|---|---|---|"]
     for s in r["speed"]:
         lines.append(f"| {s['backend']} | {s['rays_per_step']} | {s['samples_per_ray']} | {s['s_per_step']:.2f} | "
-                     f"{s['rays_per_s']:.0f} |")
+                     f"{s['rays_per_s']:.0f} | {s['cpu_s_per_step']:.2f} | "
+                     f"{s['rays_per_step'] / max(s['cpu_s_per_step'], 1e-9):.0f} |")
     t = r.get("training")
     if t:
         f = t["final"]
-        lines += ["", f"## Training ({t['steps']} steps, {t['train_s']:.0f} s of training, "
+        lines += ["", f"## Training ({t['steps']} steps, {t['train_s']:.0f} s of training wall clock"
+                      f"{', %.0f s CPU' % t['train_cpu_s'] if 'train_cpu_s' in t else ''}, "
                       f"{t['export_and_render_s']:.0f} s export and renders)", "",
                   f"Final held-out IoU: hair {f['hair_iou']:.3f}, bust {f['bust_iou']:.3f}, person "
                   f"{f['person_iou']:.3f} ({f['on']}); per view: " +
                   ", ".join(f"{k}: hair {v['hair_iou']:.3f} / bust {v['bust_iou']:.3f}" for k, v in f["views"].items()),
                   "", "Time to each held-out IoU threshold (training seconds, step; '-' = not reached):", "",
-                  "| threshold | step | train s |", "|---|---|---|"]
+                  "| threshold | step | train s (wall) | train s (CPU of this process) |", "|---|---|---|---|"]
         for name, ts in (("hair", HAIR_T), ("bust", BUST_T)):
             for th in ts:
-                hit = t["reached"].get(f"{name}>={th}")
-                lines.append(f"| {name} >= {th} | {hit['step'] if hit else '-'} | {hit['train_s'] if hit else '-'} |")
-        lines += ["", "| step | train s | hair IoU | bust IoU |", "|---|---|---|---|"]
-        lines += [f"| {p['step']} | {p['train_s']} | {p['hair_iou']:.3f} | {p['bust_iou']:.3f} |" for p in t["curve"]]
+                hit = t["reached"].get(f"{name}>={th}") or {}
+                lines.append(f"| {name} >= {th} | {hit.get('step', '-')} | {hit.get('train_s', '-')} | "
+                             f"{hit.get('train_cpu_s', '-')} |")
+        lines += ["", "| step | train s (wall) | train s (CPU) | hair IoU | bust IoU |", "|---|---|---|---|---|"]
+        lines += [f"| {p['step']} | {p['train_s']} | {p.get('train_cpu_s', '-')} | {p['hair_iou']:.3f} | "
+                  f"{p['bust_iou']:.3f} |" for p in t["curve"]]
     return "\n".join(lines) + "\n"
 
 

@@ -60,6 +60,11 @@ class CoarseConfig:
     carve_dilate_px: int = 3
     """person masks are dilated by this many pixels before carving."""
 
+    bound_scale: float = 1.0
+    """the reconstructed volume is the scene's bounding sphere (scale_mat) scaled by this; the
+    sphere holds head and hair, so bust pixels below it (shoulders) are never reconstructed:
+    metrics.json reports IoU over all pixels and over the pixels inside the volume."""
+
     # ------------------------------------------------------------------ grid backend
     grid_res: tuple[int, ...] = (48, 96)
     """SDF grid resolutions, coarse to fine (grid backend)."""
@@ -160,7 +165,7 @@ class CoarseConfig:
             bad("grid_upsample_at", f"needs {len(self.grid_res) - 1} fraction(s) for grid_res {list(self.grid_res)}")
         if any(not 0 < f < 1 for f in self.grid_upsample_at) or list(self.grid_upsample_at) != sorted(self.grid_upsample_at):
             bad("grid_upsample_at", f"fractions in (0, 1), increasing, got {list(self.grid_upsample_at)}")
-        for key in ("lr", "lr_grid", "lr_pose", "init_inv_s", "head_gamma", "init_radius"):
+        for key in ("lr", "lr_grid", "lr_pose", "init_inv_s", "head_gamma", "init_radius", "bound_scale"):
             if not getattr(self, key) > 0:
                 bad(key, f"must be > 0, got {getattr(self, key)}")
         if self.inv_s_floor_end < 0:

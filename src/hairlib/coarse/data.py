@@ -7,7 +7,8 @@
 * the head mesh ``head/head.obj`` (scene units, scaled to metres), as surface samples with
   normals and an inside/outside grid.
 
-Unit frame: X_unit = (X_metres - centre) / radius, with the bounding sphere of ``scale_mat``.
+Unit frame: X_unit = (X_metres - centre) / radius, with the bounding sphere of ``scale_mat``
+(its radius times ``CoarseConfig.bound_scale``).
 A camera x_cam = R X + t becomes x_cam / radius = R X_unit + (R centre + t) / radius.
 """
 
@@ -165,6 +166,7 @@ def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_d
         raise ValueError(f"{scene_dir}: only {len(train)} usable training view(s) (config key 'coarse.min_views' = "
                          f"{cfg.min_views}; dropped: {dropped or 'none'}; held out: {[scene.names[kept[k]] for k in val]})")
     centre_t, radius = bounding_sphere(scene.scale_mat)
+    radius = float(radius) * cfg.bound_scale
     centre = centre_t.double().numpy()
     cams = CameraBatch.from_cameras([scene.cameras[i] for i in kept], device=device)
     cams.t = (torch.einsum("bij,j->bi", cams.R, torch.as_tensor(centre, dtype=cams.R.dtype, device=device))

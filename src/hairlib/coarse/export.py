@@ -105,6 +105,7 @@ def render_view(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, v: in
     res = {k: out[k].reshape(Hs, Ws, -1).squeeze(-1).cpu().numpy() for k in ("rgb", "hair", "bust", "person")}
     res["normal"] = n.reshape(Hs, Ws, 3).cpu().numpy()
     res["angle"] = angle.reshape(Hs, Ws).cpu().numpy()
+    res["in_bounds"] = hit.reshape(Hs, Ws).cpu().numpy()
     return res
 
 
@@ -129,8 +130,15 @@ def validation(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_di
     for v in views:
         r = render_view(fields, data, cfg, v, stride=s)
         gt = {k: getattr(data, k)[v, ::s, ::s].cpu().numpy() for k in ("rgb", "hair", "bust", "person", "angle", "conf")}
+        ib = r["in_bounds"]
         per[data.names[v]] = {"hair_iou": mask_iou(r["hair"], gt["hair"]), "bust_iou": mask_iou(r["bust"], gt["bust"]),
-                              "person_iou": mask_iou(r["person"], gt["person"])}
+                              "person_iou": mask_iou(r["person"], gt["person"]),
+                              # the same over the pixels whose rays cross the reconstructed volume (the
+                              # bounding sphere and the visual hull): what Stage I can reconstruct at all
+                              "hair_iou_in_bounds": mask_iou(r["hair"][ib], gt["hair"][ib]),
+                              "bust_iou_in_bounds": mask_iou(r["bust"][ib], gt["bust"][ib]),
+                              "bust_share_in_bounds": float((gt["bust"][ib] > 0.5).sum() / max((gt["bust"] > 0.5).sum(), 1)),
+                              "hair_share_in_bounds": float((gt["hair"][ib] > 0.5).sum() / max((gt["hair"] > 0.5).sum(), 1))}
         if out_dir is None:
             continue
         grey = lambda m: np.repeat((np.clip(m, 0, 1) * 255).astype(np.uint8)[..., None], 3, -1)  # noqa: E731
@@ -148,4 +156,5 @@ def validation(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_di
         write_image(path, np.concatenate([top, bot], 0))
     mean = lambda k: float(np.nanmean([p[k] for p in per.values()])) if per else float("nan")  # noqa: E731
     return {"views": per, "hair_iou": mean("hair_iou"), "bust_iou": mean("bust_iou"), "person_iou": mean("person_iou"),
+            "hair_iou_in_bounds": mean("hair_iou_in_bounds"), "bust_iou_in_bounds": mean("bust_iou_in_bounds"),
             "on": "held-out views" if data.val else "training views (none held out)"}

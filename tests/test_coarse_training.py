@@ -23,7 +23,7 @@ from hairlib.coarse.trainer import CoarseTrainer
 torch.set_num_threads(1)
 CPU = torch.device("cpu")
 FAST = replace(PROFILES["test"], images_per_batch=2, rays_per_image=32, iterations=24, checkpoint_every=6,
-               log_every=6, grid_upsample_at=(0.5,), dir_start=0.25)
+               log_every=6, grid_upsample_at=(0.5,), dir_start=0.25, bound_scale=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +46,12 @@ def test_data_in_the_unit_frame(data):
     uv, z = data.cams.project(torch.zeros(1, 3))
     assert torch.allclose(uv, torch.full_like(uv, 15.5), atol=1e-3)
     assert torch.allclose(z, torch.full_like(z, 0.45 * math.hypot(1, 0.15 / 0.45) / 0.2), atol=1e-3)
+
+
+def test_bound_scale_grows_the_volume(subject):
+    d = load_coarse_data(*cs.dirs(subject), replace(FAST, bound_scale=1.4), CPU)
+    assert d.radius == pytest.approx(0.28)
+    assert torch.allclose(d.head_pts.norm(dim=-1), torch.full((len(d.head_pts),), 0.08 / 0.28), atol=0.01)
 
 
 def test_few_steps_lower_the_loss(data, tmp_path):

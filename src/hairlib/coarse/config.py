@@ -60,10 +60,13 @@ class CoarseConfig:
     carve_dilate_px: int = 3
     """person masks are dilated by this many pixels before carving."""
 
-    bound_scale: float = 1.0
+    bound_scale: float = 1.4
     """the reconstructed volume is the scene's bounding sphere (scale_mat) scaled by this; the
-    sphere holds head and hair, so bust pixels below it (shoulders) are never reconstructed:
-    metrics.json reports IoU over all pixels and over the pixels inside the volume."""
+    sphere itself holds head and hair only, so bust pixels below it (shoulders) are never
+    reconstructed (on a 16-view synthetic subject 17-43 % of the held-out views' bust pixels lie
+    outside it); metrics.json reports IoU over all pixels and over the pixels inside the volume.
+    1.4 against 1.0 on the 8-view 64 px synthetic subject, test sizes, 300 steps: held-out hair IoU
+    0.825 -> 0.861, bust 0.579 -> 0.723. The paper profile keeps the scene's sphere (1.0)."""
 
     # ------------------------------------------------------------------ grid backend
     grid_res: tuple[int, ...] = (48, 96)
@@ -220,7 +223,7 @@ PAPER = replace(
     n_importance=64, up_sample_steps=4, warmup=5000, cos_anneal=50_000, lr=5e-4, export_resolution=256,
     checkpoint_every=5000, log_every=500, val_every=25_000, carve=False, grid_res=(96, 256),
     grid_upsample_at=(0.2,), feature_res=128, feature_dim=12, colour_hidden=128, colour_layers=3,
-    head_samples=4096, dir_start=0.0, holdout=(), render_stride=1, chunk=4096, inv_s_floor_end=0.0,
+    head_samples=4096, dir_start=0.0, holdout=(), render_stride=1, chunk=4096, inv_s_floor_end=0.0, bound_scale=1.0,
 )
 
 PROFILES = {"test": TEST, "preview": PREVIEW, "paper": PAPER}

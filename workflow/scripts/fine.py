@@ -9,4 +9,5 @@ cfg = stage_config("fine", snakemake.params.profile, dict(snakemake.params.overr
 fine(snakemake.input.scene, snakemake.input.coarse, snakemake.input.surface,
      snakemake.input.head, snakemake.input.vae, snakemake.input.diffusion,
      snakemake.output.strands.rsplit("/", 1)[0], method=snakemake.wildcards.method, cfg=cfg,
-     profile=snakemake.params.profile, device=snakemake.params.device, masks_dir=snakemake.input.masks)
+     profile=snakemake.params.profile, device=snakemake.params.device, masks_dir=snakemake.input.masks,
+     threads=snakemake.threads)

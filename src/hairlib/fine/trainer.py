@@ -54,6 +54,12 @@ class FineInputs:
     unit: float
     render_loss: RenderLossFn | None = None
     render_modules: list[nn.Module] = field(default_factory=list)
+    surface_index: SurfaceIndex | None = None
+    """KD-tree over S for L_orient's proximity test (built from ``surface_points`` when None)."""
+
+    def __post_init__(self) -> None:
+        if self.surface_index is None:
+            self.surface_index = SurfaceIndex(self.surface_points.detach().cpu().numpy())
 
 
 class FineModel(nn.Module):
@@ -93,10 +99,7 @@ def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: 
         pick = torch.randperm(len(inputs.surface_points), generator=gen)[:K].to(inputs.surface_points.device)
         terms["chm"] = loss_chamfer(inputs.surface_points[pick], strands, inputs.unit)
     if L.orient:
-        if not hasattr(inputs, "_surface_index"):
-            inputs._surface_index = SurfaceIndex(inputs.surface_points.cpu().numpy())  # type: ignore[attr-defined]
-        terms["orient"], m = loss_orient(strands, inputs.f_hair, inputs._surface_index, inputs.unit,  # type: ignore[attr-defined]
-                                         cfg.orient_threshold)
+        terms["orient"], m = loss_orient(strands, inputs.f_hair, inputs.surface_index, inputs.unit, cfg.orient_threshold)
         info["orient_points"] = float(m)
     if L.prior and step >= cfg.prior_start:
         if D is None:

@@ -94,13 +94,15 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
 
 def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path, head_dir: str | Path,
          vae_pt: str | Path, diffusion_pt: str | Path | None, out_dir: str | Path, *, method: str, cfg=None,
-         profile: str = "preview", device: str = "auto", masks_dir: str | Path | None = None) -> Path:
+         profile: str = "preview", device: str = "auto", masks_dir: str | Path | None = None,
+         threads: int | None = None) -> Path:
     """Rule ``fine``: fit (or, for a baseline, build) the strands of one subject with ``method``.
 
     Args:
         cfg: the resolved :class:`hairlib.fine.config.FineConfig` (default: ``profile``'s); the method's
             loss switches are applied on top.
         masks_dir: ``results/{subject}/masks`` (the render loss's hair masks).
+        threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
     Writes ``out_dir``: strands.{hair,ply,usdc}, config.json, metrics.json, curves.csv, renders/,
     checkpoints/ (the last checkpoint; the resumable run lives in ``fine/runs/<method>-<key>/``).
     """
@@ -119,7 +121,8 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
     t0 = time.perf_counter()
     cfg = method_config(cfg if cfg is not None else PROFILES[profile], method)
     dev = resolve_device(device)
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    if threads is not None:
+        torch.set_num_threads(max(1, int(threads)))
     scene_dir, coarse_dir, head_dir, out_dir = Path(scene_dir), Path(coarse_dir), Path(head_dir), Path(out_dir)
     scene = load_scene(scene_dir)
     f = scene_to_metres(head_dir)

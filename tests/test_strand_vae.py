@@ -123,11 +123,17 @@ def test_usc_dataset_train_eval_load(tmp_path):
         (tmp_path / "empty").mkdir()
         build_strand_dataset(tmp_path / "x.npz", num_hairstyles=1, strands_per_hairstyle=5, seed=0, usc_dir=tmp_path / "empty")
 
-    path = train_strand_vae(out, tmp_path / "run", profile="test", device="cpu", overrides={"steps": 8, "ckpt_every": 4})
-    assert (tmp_path / "run" / "checkpoints" / "vae" / "ckpt_step8.pt").is_file()
+    path = train_strand_vae(out, tmp_path / "run", profile="test", device="cpu", seed=0,
+                            overrides={"steps": 40, "ckpt_every": 20})
+    assert (tmp_path / "run" / "checkpoints" / "vae" / "ckpt_step40.pt").is_file()
     assert (tmp_path / "run" / "curves" / "vae.png").is_file()
+    assert (tmp_path / "run" / "config.json").is_file()
     csv = pd.read_csv(tmp_path / "run" / "curves" / "vae.csv")
     assert {"step", "total", "pos", "dir", "curv", "kl", "lr", "time_s"} <= set(csv.columns)
+    # training lowered the loss: the data terms of the last logged steps against the first ones
+    first, last = csv.iloc[:3], csv.iloc[-3:]
+    assert last["pos"].mean() < 0.7 * first["pos"].mean(), (first["pos"].tolist(), last["pos"].tolist())
+    assert last["total"].mean() < first["total"].mean()
     rep = pd.read_csv(tmp_path / "run" / "reports" / "vae_eval.csv")
     assert list(rep["style"]) == ["usc", "all"] and rep["point_mean_mm"].iloc[0] > 0
     vae = load_strand_vae(path, "cpu")
@@ -139,7 +145,7 @@ def test_usc_dataset_train_eval_load(tmp_path):
     # a resumed run with a different config is refused, naming the differing key
     with pytest.raises(ValueError, match="lambda_c"):
         train_strand_vae(out, tmp_path / "run", profile="test", device="cpu", with_curvature=False,
-                         overrides={"steps": 8, "ckpt_every": 4})
+                         overrides={"steps": 40, "ckpt_every": 20})
 
 
 def test_procedural_dataset_small(tmp_path):

@@ -16,6 +16,10 @@ and precision (share of S's samples within 5 mm of a GT strand point) among them
 figures use the oracle's beta and Gabor maps computed here (``hairlib.preprocess.orientation``,
 masked by the scene's GT hair masks). Held-out views for the IoU: none (the oracle trains on no
 view), so the IoU is over all views. Wall and CPU seconds per step; the machine is shared.
+
+``--strand-radius-mm R`` scores the oracle with another hair thickness: its f_hair is the distance to
+the GT strands minus 4 mm, so f_hair + (4 - R) mm is exactly the oracle of radius R (same distance
+field, no rebuild); ``--reuse`` keeps an oracle already built in ``--work``.
 """
 
 from __future__ import annotations
@@ -51,15 +55,41 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--head", type=Path, required=True, help="its head fit folder (hairlib fit-head)")
     ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
     ap.add_argument("--work", type=Path, default=None, help="keep the coarse/surface/orientation folders here")
+    ap.add_argument("--strand-radius-mm", type=float, default=None,
+                    help="score the oracle of this strand radius (shifted f_hair; default: the oracle's own)")
+    ap.add_argument("--reuse", action="store_true", help="reuse the oracle grids already in --work/coarse")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     work = args.work or Path(tempfile.mkdtemp(prefix="bench_surface_"))
     work.mkdir(parents=True, exist_ok=True)
     coarse, surface, orient = work / "coarse", work / "surface", work / "orientation"
-    res: dict = {"scene": str(args.scene), "profile": args.profile, "steps": {}}
-    _, w, c = timed(lambda: build_oracle(args.scene, args.head, coarse, ORACLE_PROFILES[args.profile]))
-    res["steps"]["oracle_grids"] = {"wall_s": w, "cpu_s": c}
+    res: dict = {"command": "python benchmarks/bench_surface.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+                 "scene": str(args.scene), "profile": args.profile, "steps": {}}
+    ocfg = ORACLE_PROFILES[args.profile]
+    if not (args.reuse and (coarse / "hair_sdf.npz").is_file()):
+        _, w, c = timed(lambda: build_oracle(args.scene, args.head, coarse, ocfg))
+        res["steps"]["oracle_grids"] = {"wall_s": w, "cpu_s": c}
+    res["oracle_strand_radius_mm"] = ocfg.strand_radius * 1e3
+    if args.strand_radius_mm is not None:
+        import shutil
+
+        import numpy as np
+
+        from hairlib.coarse.grids import load_grid, save_grid
+        from hairlib.surface.isosurface import sdf_mesh
+
+        shifted = work / f"coarse_r{args.strand_radius_mm:g}mm"
+        shutil.rmtree(shifted, ignore_errors=True)
+        shutil.copytree(coarse, shifted)
+        g = load_grid(coarse / "hair_sdf.npz")
+        sdf = g.sdf.numpy() + np.float32(ocfg.strand_radius - args.strand_radius_mm * 1e-3)
+        save_grid(shifted / "hair_sdf.npz", sdf, g.bbox_min.numpy(), g.bbox_max.numpy(), g.orientation.numpy())
+        from hairlib.coarse.grids import SDFGrid
+
+        sdf_mesh(SDFGrid(torch.as_tensor(sdf), g.bbox_min, g.bbox_max)).export(shifted / "hair.ply")
+        coarse, surface = shifted, work / f"surface_r{args.strand_radius_mm:g}mm"
+        res["oracle_strand_radius_mm"] = args.strand_radius_mm
     surface.mkdir(exist_ok=True)
     m, w, c = timed(lambda: extract_surface(coarse, args.scene, args.head, surface, PROFILES[args.profile]))
     res["steps"]["visible_surface"] = {"wall_s": w, "cpu_s": c}

@@ -91,28 +91,31 @@ def _grid_axes(lo: np.ndarray, hi: np.ndarray, resolution: int) -> tuple[np.ndar
 
 
 def _dense_strand_points(strands, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points every ``spacing`` metres along every strand and the unit tangent at each (P, 3) x 2."""
-    pts, tans = [], []
-    for s in strands.split():
-        s = np.asarray(s, np.float64)
-        if len(s) < 2:
-            continue
-        seg = np.diff(s, axis=0)
-        seg_len = np.linalg.norm(seg, axis=1)
-        keep = seg_len > 1e-12
-        seg, seg_len, a = seg[keep], seg_len[keep], s[:-1][keep]
-        if len(seg) == 0:
-            continue
-        k = np.maximum(np.ceil(seg_len / spacing).astype(int), 1)
-        idx = np.repeat(np.arange(len(seg)), k)
-        t = (np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)) / k[idx]
-        pts.append(a[idx] + t[:, None] * seg[idx])
-        tans.append(seg[idx] / seg_len[idx, None])
-        pts.append(s[-1:])
-        tans.append(seg[-1:] / seg_len[-1])
-    if not pts:
+    """Points every ``spacing`` metres along every strand (plus each strand's end) and the unit
+    tangent of the segment each lies on: (P, 3) x 2 (vectorised over all segments)."""
+    P = np.asarray(strands.points, np.float64)
+    counts = np.asarray(strands.counts)
+    ends = np.cumsum(counts) - 1
+    if len(P) < 2:
         raise ValueError("coarse/oracle.py: the ground-truth strands have no segment")
-    return np.concatenate(pts), np.concatenate(tans)
+    valid = np.ones(len(P) - 1, bool)
+    valid[ends[ends < len(P) - 1]] = False  # no segment from one strand's end to the next root
+    seg = np.diff(P, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    valid &= seg_len > 1e-12
+    a, seg, seg_len = P[:-1][valid], seg[valid], seg_len[valid]
+    if len(seg) == 0:
+        raise ValueError("coarse/oracle.py: the ground-truth strands have no segment")
+    tan = seg / seg_len[:, None]
+    k = np.maximum(np.ceil(seg_len / spacing).astype(np.int64), 1)
+    idx = np.repeat(np.arange(len(seg)), k)
+    t = (np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)) / k[idx]
+    # each strand's end point, with the tangent of the segment before it
+    last = ends[counts >= 2] - 1
+    last = last[valid[last]]
+    d_last = P[last + 1] - P[last]
+    return (np.concatenate([a[idx] + t[:, None] * seg[idx], P[last + 1]]),
+            np.concatenate([tan[idx], d_last / np.linalg.norm(d_last, axis=1, keepdims=True)]))
 
 
 def effective_radius(cfg: OracleConfig, lo: np.ndarray, hi: np.ndarray) -> float:

@@ -10,7 +10,8 @@ hand: ``hairlib synth`` + the entry functions of hairlib.pipeline.preprocess). P
 step). Part 2 trains the profile's default backend to the end, rendering the held-out views every
 ``--iou-every`` steps (render time excluded from the training clock), and reports when hair IoU
 reached 0.5 / 0.7 / 0.8 / 0.9 and bust IoU 0.5 / 0.7 / 0.9 / 0.95, then exports and reports the final
-figures. Writes ``coarse_<profile>.{json,md}`` to ``--out`` (default benchmarks/reports/).
+figures. Writes ``coarse_bench_<profile>.{json,md}`` (and the final held-out renders) to ``--out``
+(default benchmarks/reports/).
 The machine is shared: the 1-minute load average is recorded at the start and the end.
 """
 
@@ -122,13 +123,13 @@ def main(argv=None) -> dict:
     if not args.no_train:
         with tempfile.TemporaryDirectory(prefix="bench_coarse_") as td:
             report["training"] = time_to_iou(data, cfg, args.iou_every, device, Path(td))
-            renders = args.out / f"coarse_{args.profile}_renders"
+            renders = args.out / f"coarse_bench_{args.profile}_renders"
             renders.mkdir(parents=True, exist_ok=True)
             for p in (Path(td) / "renders").glob("*.png"):
                 (renders / p.name).write_bytes(p.read_bytes())
     report["machine"] = machine_info(torch=torch.__version__, load_avg_1min_end=os.getloadavg()[0],
                                      load_avg_1min_start=load0)
-    name = f"coarse_{args.profile}"
+    name = f"coarse_bench_{args.profile}"
     write_json(args.out / f"{name}.json", report)
     (args.out / f"{name}.md").write_text(markdown(report))
     return report

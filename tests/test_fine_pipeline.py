@@ -34,7 +34,8 @@ def _run(subject, method: str, **kw):
 
     torch.set_num_threads(1)
     cfg = dataclasses.replace(PROFILES["test"], iterations=3, checkpoint_every=2, log_every=1, num_roots=1000,
-                              strands_per_iter=50, export_strands=300, render_strands=20, render_resolution=24, **kw)
+                              strands_per_iter=50, export_strands=300, render_strands=50, render_resolution=96,
+                              strand_width=0.004, **kw)  # wide ribbons on 5 mm pixels: some cover a pixel
     out = subject / "fine" / method
     fine(subject / "scene", subject / "coarse", subject / "surface", subject / "head", subject / "vae.pt",
          subject / "diffusion.pt", out, method=method, cfg=cfg, device="cpu", masks_dir=subject / "masks")

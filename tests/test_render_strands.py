@@ -190,3 +190,13 @@ def test_per_point_and_per_strand_features_agree():
     b.features[..., 0].sum().backward()
     assert torch.allclose(per_point.grad.sum(1), per_strand.grad, atol=1e-9)
     assert float(per_strand.grad[:, 0].min()) > 0 and float(per_strand.grad[:, 1:].abs().max()) == 0.0
+
+
+def test_view_where_no_strand_lands_renders_empty_with_gradients():
+    """A strand outside the view (behind the camera's field) gives an empty image, not an error."""
+    cam = pinhole(16, 16, 15.0)
+    strands = horizontal_strand(5.0, 6.0, 0.0, 1.0).requires_grad_(True)  # far right of the view
+    out = render_strands(strands, cam, (16, 16), 0.03, torch.ones(1, 2, dtype=torch.float64))
+    assert float(out.silhouette.abs().sum()) == 0.0
+    out.silhouette.sum().backward()
+    assert strands.grad is not None and float(strands.grad.abs().sum()) == 0.0

@@ -172,7 +172,7 @@ def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, 
     local[uf] = torch.arange(uf.numel(), device=faces.device)
     vids = faces.index_select(0, uf)  # (U, 3)
     if inside_edges is not None:
-        vids = torch.cat([vids, inside_edges.index_select(0, uf).reshape(uf.numel(), -1)], 1)  # (U, 3 + 2E)
+        vids = torch.cat([vids, inside_edges.index_select(0, uf).flatten(1)], 1)  # (U, 3 + 2E)
     n = vids.shape[1]
     uvz = torch.cat([uv, z[:, None]], 1).T.contiguous()  # (3, V)
     table = uvz.index_select(1, vids.T.reshape(-1)).view(3 * n, uf.numel())  # rows: u_0..u_n-1, v_..., z_...

@@ -16,6 +16,7 @@ include: "workflow/rules/coarse.smk"
 include: "workflow/rules/surface.smk"
 include: "workflow/rules/fine.smk"
 include: "workflow/rules/evaluate.smk"
+include: "workflow/rules/report.smk"  # last: it lists the items of the rules included above
 
 
 rule all:
@@ -25,5 +26,12 @@ rule all:
         head=expand("results/{subject}/head", subject=SUBJECT_IDS),
         masks=expand("results/{subject}/masks", subject=SUBJECT_IDS),
         prior="results/prior/diffusion.pt",
+        coarse=expand("results/{subject}/coarse", subject=SUBJECT_IDS),
+        surface=expand("results/{subject}/surface", subject=SUBJECT_IDS),
+        coarse_table=expand("results/tables/coarse.{ext}", ext=["csv", "md", "tex"]) if COARSE_EVAL_SUBJECTS else [],
+        fine=expand("results/{subject}/fine/{method}/strands.hair", subject=SUBJECT_IDS, method=REPORT_FINE_METHODS),
         tables=TABLE_OUTPUTS,
+        h3ds=H3DS_OUTPUTS,
+        exports=EXPORT_OUTPUTS,
+        report=REPORT_OUTPUTS,
     default_target: True

@@ -1,4 +1,4 @@
-# Default configuration of `make run`: three synthetic subjects generated on the fly, each
+# Default configuration of `make run`: two synthetic subjects (straight, curly) generated on the fly, each
 # with ground truth, scored by the strand metrics. Every key is documented in
 # workflow/schemas/config.schema.yaml; a stage's defaults are its typed config's, one per profile
 # (hairlib.profiles.STAGES, e.g. hairlib.synth.config, hairlib.metrics.config).
@@ -8,9 +8,6 @@ subjects:
   - id: synth_straight_medium
     kind: synthetic
     synthetic: {style: straight, length: medium, parting: left, seed: 1}
-  - id: synth_wavy_long
-    kind: synthetic
-    synthetic: {style: wavy, length: long, parting: center, hair_color: blonde, seed: 2}
   - id: synth_curly_short
     kind: synthetic
     synthetic: {style: curly, length: short, parting: none, hair_color: black, seed: 3}
@@ -23,4 +20,5 @@ subjects:
 #    path: /data/my_scene        # hairlib scene folder (docs/formats.md)
 evaluation:
   baselines: [gt, gt_offset]
+  fine_methods: [fine, field_trace, prior_sample]   # Stage II's full method and its two floors; `snakemake ablation` adds the rest
   offset_mm: 2.5

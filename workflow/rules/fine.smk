@@ -31,7 +31,7 @@ rule fine:
     log:
         "logs/fine/{subject}_{method}.log",
     benchmark:
-        "benchmarks/fine/{subject}_{method}.tsv"
+        "results/benchmarks/fine/{subject}_{method}.tsv"
     wildcard_constraints:
         method=wildcard_regex(FINE_METHODS),
     threads: min(2, workflow.cores)
@@ -55,7 +55,7 @@ rule ablation:
     log:
         "logs/ablation/all.log",
     benchmark:
-        "benchmarks/ablation/all.tsv"
+        "results/benchmarks/ablation/all.tsv"
     threads: 1
     resources:
         mem_mb=1000,

@@ -333,7 +333,9 @@ def report_items(subjects=None, prior=True):
     if prior and has_rule("diffusion_prior"):
         items.append(f"{REPORT_DIR}/prior_curves.png")
     tables = ["strands"] if TABLE_OUTPUTS else []
-    tables += [t for t, r in (("coarse", "coarse_table"), ("ablation", "ablation")) if has_rule(r)]
+    tables += ["coarse"] if has_rule("coarse_table") and COARSE_EVAL_SUBJECTS else []
+    # the ablation's table only when the run evaluates every Stage II method (the `ablation` target)
+    tables += ["ablation"] if has_rule("ablation") and set(FINE_METHODS) <= set(EVAL_METHODS) else []
     tables += ["h3ds"] if H3DS_OUTPUTS else []
     items += [f"{REPORT_DIR}/tables/{t}.html" for t in tables]
     items += [f"{REPORT_DIR}/fscore_{t}.png" for t in tables if t in ("strands", "ablation")]

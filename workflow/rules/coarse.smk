@@ -24,7 +24,7 @@ rule coarse:
     log:
         "logs/coarse/{subject}.log",
     benchmark:
-        "benchmarks/coarse/{subject}.tsv"
+        "results/benchmarks/coarse/{subject}.tsv"
     threads: min(2, workflow.cores)
     resources:
         mem_mb=6000,

@@ -29,6 +29,12 @@ def _write_config(workdir: Path, cfg: dict) -> None:
     (workdir / "config.yaml").write_text(yaml.safe_dump(cfg))
 
 
+#: the preprocessing, prior and evaluation targets (rule all adds Stage I, S, Stage II and the report,
+#: whose end-to-end run is benchmarks/reports/e2e_test_profile/, too long for the suite's budget)
+TARGETS = ("results/tables/strands.csv", "results/s1/orientation", "results/s1/head", "results/s1/masks",
+           "results/prior/diffusion.pt")
+
+
 @pytest.mark.slow
 def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
     cfg = {
@@ -38,7 +44,7 @@ def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
         "evaluation": {"baselines": ["gt", "gt_offset"], "offset_mm": 2.5},
     }
     _write_config(tmp_path, cfg)
-    _run(tmp_path)
+    _run(tmp_path, *TARGETS)
     table = pd.read_csv(tmp_path / "results/tables/strands.csv")
     assert list(table.columns[:7]) == ["subject", "method", "d_mm", "a_deg", "precision", "recall", "fscore"]
     gt = table[table.method == "gt"].set_index("d_mm")
@@ -58,12 +64,12 @@ def test_workflow_test_profile_end_to_end(tmp_path: Path) -> None:
     assert fit["mean_error_px"] < 5.0 and len(fit["views_used"]) >= 2
 
     # nothing to do on a second run
-    p = _run(tmp_path, "-n")
+    p = _run(tmp_path, "-n", *TARGETS)
     assert "Nothing to be done" in p.stdout + p.stderr
     # a changed parameter reruns the evaluation of the offset baseline and what follows it
     cfg["evaluation"]["offset_mm"] = 5.0
     _write_config(tmp_path, cfg)
-    p = _run(tmp_path, "-n")
+    p = _run(tmp_path, "-n", *TARGETS)
     out = p.stdout + p.stderr
     assert "rule baseline" in out and "rule synthetic_subject" not in out
     assert "gt_offset" in out

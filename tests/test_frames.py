@@ -156,3 +156,28 @@ def test_check_video_input_names_the_file(video, tmp_path):
         with pytest.raises(ValueError, match=msg) as e:
             check_video_input(path)
         assert str(path) in str(e.value)
+
+
+def test_pick_in_order_slides_instead_of_jumping():
+    from hairlib.preprocess.frames import pick_in_order
+
+    v = np.array([0.0, 1.0, 1.1, 1.2, 5.0, 6.0])
+    t = np.array([1.0, 1.05, 3.0])
+    # greedy takes 1.0 and 1.1 for the first two, leaving 3.0 the nearest of 1.2/5.0; in order too here
+    assert pick_in_order(v, t) == sorted(pick_in_order(v, t))
+    got = pick_in_order(v, t)
+    assert len(set(got)) == 3
+    # brute force over all increasing triples gives the same least squared error
+    import itertools
+    best = min(itertools.combinations(range(len(v)), 3), key=lambda c: float(((v[list(c)] - t) ** 2).sum()))
+    assert np.isclose(((v[got] - t) ** 2).sum(), ((v[list(best)] - t) ** 2).sum())
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        vv = np.sort(rng.uniform(0, 100, 12))
+        tt = np.sort(rng.uniform(0, 100, 4))
+        g = pick_in_order(vv, tt)
+        assert all(a < b for a, b in zip(g, g[1:]))
+        b = min(itertools.combinations(range(12), 4), key=lambda c: float(((vv[list(c)] - tt) ** 2).sum()))
+        assert np.isclose(((vv[g] - tt) ** 2).sum(), ((vv[list(b)] - tt) ** 2).sum())
+    with pytest.raises(ValueError, match="3 targets for 2"):
+        pick_in_order(np.array([0.0, 1.0]), np.array([0.0, 1.0, 2.0]))

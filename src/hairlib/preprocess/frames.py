@@ -335,6 +335,43 @@ def pick_nearest(values: np.ndarray, targets: np.ndarray, *, period: float | Non
     return sorted(out)
 
 
+def pick_in_order(values: np.ndarray, targets: np.ndarray) -> list[int]:
+    """Order-preserving choice: K increasing candidate indices whose values best fit the targets.
+
+    Minimises sum_i (values[j_i] - targets[i])^2 over j_1 < ... < j_K by dynamic programming
+    (O(K M) time and memory). Unlike the greedy :func:`pick_nearest`, a target whose nearest
+    candidate was taken by its neighbour does not jump far away: the pick slides both.
+
+    Args:
+        values: (M,) candidate positions in time order (e.g. unwrapped azimuth, deg).
+        targets: (K,) increasing target positions, K <= M.
+    Returns:
+        K candidate indices (positions into ``values``), increasing.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    t = np.asarray(targets, dtype=np.float64)
+    m, k = len(v), len(t)
+    if k > m:
+        raise ValueError(f"pick_in_order: {k} targets for {m} candidates")
+    back = np.zeros((k, m), dtype=np.int64)
+    cost = (v - t[0]) ** 2
+    for i in range(1, k):
+        prev = np.full(m, np.inf)  # best cost of targets 0..i-1 ending strictly before j
+        arg = np.zeros(m, dtype=np.int64)
+        run = np.minimum.accumulate(cost)
+        where = np.maximum.accumulate(np.where(cost <= run, np.arange(m), 0))  # running argmin
+        prev[1:] = run[:-1]
+        arg[1:] = where[:-1]
+        back[i] = arg
+        cost = (v - t[i]) ** 2 + prev
+    j = int(np.argmin(cost))
+    out = [j]
+    for i in range(k - 1, 0, -1):
+        j = int(back[i, j])
+        out.append(j)
+    return out[::-1]
+
+
 def _angle_targets(az: np.ndarray, k: int) -> tuple[np.ndarray, float | None]:
     """K equally spaced azimuths over the covered range; a closed orbit wraps (period 360)."""
     lo, hi = float(az.min()), float(az.max())
@@ -436,8 +473,8 @@ def select_frames(
         try:
             with tempfile.TemporaryDirectory(prefix="hairlib_probe_") as tmp:
                 az_all = _probe_azimuths(src, idx_a[cand], probe_frames, rotate, Path(tmp))
-            targets, period = _angle_targets(az_all, k)
-            chosen = pick_nearest(az_all, targets, period=period)
+            targets, _ = _angle_targets(az_all, k)
+            chosen = pick_in_order(az_all, targets)  # az_all is unwrapped in time
             used_spread = "angle"
         except ValueError as e:
             log.warning("frames: angle spread failed (%s); spreading evenly in time", e)

@@ -221,5 +221,5 @@ def test_oracle_backend_dispatches(subject, tmp_path, monkeypatch):
         (out_dir / "hair_sdf.npz").write_bytes(b"")
 
     monkeypatch.setattr(oracle, "build_oracle", fake)
-    out = coarse(*cs.dirs(subject), tmp_path / "c", replace(FAST, backend="oracle"))
+    out = coarse(*cs.dirs(subject), tmp_path / "c", replace(FAST, backend="oracle", write_refined_masks=False))
     assert calls and (out / "hair_sdf.npz").exists() and (out / "config.json").exists()

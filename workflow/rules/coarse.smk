@@ -1,5 +1,9 @@
 # Stage I (issue #13): hair and bust SDFs with the orientation field, per subject
 # (backends grid | mlp | oracle; config key subjects[<id>].coarse, sizes from the profile).
+# The output folder also holds masks_refined/{hair,bust,person}/NNN.png + summary.json (issue #15):
+# the masks the final meshes render in every view (first hit of each camera ray), with their IoU
+# against the input masks (and the truth on synthetic subjects); Stage II reads them with
+# subjects[<id>].fine.mask_source: refined. Off with subjects[<id>].coarse.write_refined_masks: false.
 def coarse_config(wildcards):
     """The resolved Stage I config of a subject as a plain dict (the profile's CoarseConfig, the
     global device, camera refinement on for video subjects (SfM poses), then the overrides of

@@ -144,6 +144,15 @@ class CoarseConfig:
     log_every: int = 50
     val_every: int = 0
     """held-out IoU every this many steps into metrics.json's curve (0: only at the end)."""
+    write_refined_masks: bool = True
+    """write ``coarse/masks_refined/{hair,bust,person}/NNN.png`` and ``summary.json``: the masks the
+    final meshes render in every view of the scene, first hit of each camera ray (hairlib.coarse.
+    refined_masks), for Stage II's ``FineConfig.mask_source = "refined"`` (issue #15). Costs one
+    embree ray per pixel and view (16 views of 256 px: about 1 M rays, a second or two on a CPU).
+    Not part of the training run's key: turning it off or on does not retrain."""
+    refined_mask_stride: int = 1
+    """refined masks cast one ray through the centre of each s x s pixel block and copy it to the
+    block (nearest up-sampling to the mask size; cost / s^2); 1: one ray per pixel."""
 
     def validate(self) -> None:
         """Raise ValueError naming the config key of a bad value."""
@@ -152,7 +161,8 @@ class CoarseConfig:
 
         for key in ("iterations", "images_per_batch", "rays_per_image", "n_samples", "chunk", "feature_dim",
                     "feature_res", "colour_hidden", "mlp_hidden", "mlp_layers", "export_resolution", "min_views",
-                    "checkpoint_every", "log_every", "render_stride", "sphere_trace_steps", "carve_resolution"):
+                    "checkpoint_every", "log_every", "render_stride", "sphere_trace_steps", "carve_resolution",
+                    "refined_mask_stride"):
             if int(getattr(self, key)) < 1:
                 bad(key, f"must be >= 1, got {getattr(self, key)}")
         if self.n_importance < 0 or self.up_sample_steps < 0:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 RenderMode = Literal["soft", "hard"]
+MaskSource = Literal["input", "refined"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,12 @@ class FineConfig:
     """first iteration with L_render."""
     render_resolution: int = 128
     """longest image side of the render loss, pixels (512 in the paper)."""
+    mask_source: MaskSource = "input"
+    """hair masks of the render loss (L_mask's target, L_rgb's weight): "input" reads
+    ``results/{subject}/masks/hair/NNN.png`` (rule masks); "refined" reads
+    ``results/{subject}/coarse/masks_refined/hair/NNN.png``, the masks Stage I's surfaces render in
+    every view (``CoarseConfig.write_refined_masks``, issue #15), which repair mask errors the views
+    disagree on (benchmarks/reports/masks/coarse_masks_synthetic_s1.md)."""
     render_strands: int = 600
     """of the N strands of an iteration, how many are rendered (all 1900 in the paper)."""
     strand_width: float = 0.001

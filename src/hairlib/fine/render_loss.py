@@ -96,28 +96,48 @@ class RenderLoss:
         return out
 
 
+def hair_mask_dir(cfg: FineConfig, masks_dir: str | Path | None, coarse_dir: str | Path) -> tuple[Path, str]:
+    """The folder of the render loss's hair masks for ``cfg.mask_source`` and who writes it.
+
+    Returns:
+        (``masks_dir/hair`` or ``coarse_dir/masks_refined/hair``, a hint naming the writer).
+    """
+    if cfg.mask_source == "refined":
+        return (Path(coarse_dir) / "masks_refined" / "hair",
+                "rule coarse writes results/{subject}/coarse/masks_refined/ with coarse.write_refined_masks: true")
+    if cfg.mask_source != "input":
+        raise ValueError(f"config key 'fine.mask_source': {cfg.mask_source!r} is not 'input' or 'refined'")
+    if masks_dir is None:
+        raise ValueError("fine: the render loss needs results/{subject}/masks (masks_dir) with mask_source 'input'")
+    return Path(masks_dir) / "hair", "rule masks writes results/{subject}/masks/hair/"
+
+
 def build_render_loss(scene, masks_dir: str | Path | None, coarse_dir: str | Path, cfg: FineConfig,
                       scene_to_metres: float, device) -> tuple[RenderLoss, list[nn.Module]]:
     """The render loss of a subject: its images and hair masks at ``cfg.render_resolution`` (longest
     side), the bust mesh ``coarse/bust.ply`` (metres) as occluder, and a fresh neural renderer when
-    L_rgb is on. Returns (loss, trainable modules)."""
+    L_rgb is on. The hair masks are ``masks_dir/hair/NNN.png`` (``cfg.mask_source = "input"``) or
+    Stage I's ``coarse_dir/masks_refined/hair/NNN.png`` ("refined"), one per view of ``scene``.
+    Returns (loss, trainable modules).
+
+    Raises:
+        ValueError: naming the mask file of a view that has none, or the missing bust mesh.
+    """
     import trimesh
 
     from hairlib.geometry.cameras import CameraBatch
     from hairlib.io.images import read_image, read_mask
     from hairlib.render.neural import NeuralHairRenderer
 
-    if masks_dir is None:
-        raise ValueError("fine: the render loss needs results/{subject}/masks (masks_dir)")
-    masks_dir = Path(masks_dir)
+    hair_dir, writer = hair_mask_dir(cfg, masks_dir, coarse_dir)
     h0, w0 = scene.cameras[0].height, scene.cameras[0].width
     s = cfg.render_resolution / max(h0, w0)
     size = (max(1, round(h0 * s)), max(1, round(w0 * s)))
     imgs, masks = [], []
     for name, path in zip(scene.names, scene.image_paths):
-        mp = masks_dir / "hair" / f"{name}.png"
+        mp = hair_dir / f"{name}.png"
         if not mp.is_file():
-            raise ValueError(f"{mp}: missing hair mask (rule masks writes results/{{subject}}/masks/hair/)")
+            raise ValueError(f"{mp}: missing hair mask of view {name} (fine.mask_source {cfg.mask_source!r}; {writer})")
         imgs.append(_resize(read_image(path).astype(np.float32) / 255.0, size))
         masks.append(_resize(np.asarray(read_mask(mp), np.float32), size))
     cams = CameraBatch.from_cameras(scene.cameras, device)

@@ -3,7 +3,10 @@
 Training keeps its checkpoints in ``results/{subject}/runs/coarse-<key>/`` (the key hashes the
 resolved config, the Stage I code and the input files), outside the rule's output folder, so a
 killed job resumes there; the finished folder ``results/{subject}/coarse/`` (written atomically)
-holds the contract's files and a copy of the final checkpoint.
+holds the contract's files and a copy of the final checkpoint, and (``cfg.write_refined_masks``)
+``masks_refined/``: the hair / bust / person masks the final meshes render in every view of the
+scene, with ``summary.json`` (IoU against the input masks and, for synthetic subjects, the truth;
+:mod:`hairlib.coarse.refined_masks`), for Stage II's ``mask_source = "refined"`` (issue #15).
 """
 
 from __future__ import annotations
@@ -20,11 +23,15 @@ log = logging.getLogger("hairlib")
 
 
 def _run_key(cfg, inputs: list[Path]) -> str:
+    from dataclasses import replace
+
     from ..prior.training import file_sha256
     from ..provenance import package_hash
     from ..stage_config import config_hash
 
-    h = hashlib.sha256(f"{config_hash(cfg)}|{package_hash('hairlib.coarse')}".encode())
+    # the refined-mask settings act after training: fixed here so toggling them does not retrain
+    trained = replace(cfg, write_refined_masks=True, refined_mask_stride=1)
+    h = hashlib.sha256(f"{config_hash(trained)}|{package_hash('hairlib.coarse')}".encode())
     for root in inputs:
         files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]
         for p in files:
@@ -43,7 +50,7 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
         run_root: where run folders live (default: ``out_dir``'s parent / "runs").
         threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
     Returns:
-        out_dir.
+        out_dir (with ``masks_refined/`` when ``cfg.write_refined_masks``).
     """
     from ..coarse.config import CoarseConfig
     from ..device import configure_torch
@@ -61,6 +68,8 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
             build_oracle(scene_dir, head_dir, tmp, cfg)
             if not (tmp / "config.json").is_file():
                 write_config(cfg, tmp / "config.json")
+            if cfg.write_refined_masks:
+                _refined_masks(tmp, scene_dir, masks_dir, head_dir, cfg)
         return out_dir
 
     from ..coarse.data import load_coarse_data
@@ -88,6 +97,8 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
         write_config(cfg, tmp / "config.json")
         mesh_info = export_fields(trainer.fields, data, cfg, tmp)
         val = validation(trainer.fields, data, cfg, tmp)
+        refined = _refined_masks(tmp, scene_dir, masks_dir, head_dir, cfg, data, trainer) \
+            if cfg.write_refined_masks else None
         if trainer.ckpt.last_path is not None:
             publish_file(trainer.ckpt.last_path, tmp / "checkpoints" / trainer.ckpt.last_path.name)
         metrics = {
@@ -97,9 +108,49 @@ def coarse(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | 
             "steps": summary["steps"], "train_seconds": round(t_train, 1),
             "rays_per_step": cfg.rays_per_step, "final_losses": summary["curve"][-1] if summary["curve"] else {},
             "curve": summary["curve"], "validation": val, "hair_iou": val["hair_iou"], "bust_iou": val["bust_iou"],
-            "inv_s": float(trainer.fields.inv_s().detach()), **mesh_info, "run": run_info(),
+            "inv_s": float(trainer.fields.inv_s().detach()), **mesh_info,
+            "refined_masks": None if refined is None else {"means": refined["means"], "seconds": refined["seconds"]},
+            "run": run_info(),
         }
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str) + "\n")
     log.info("coarse: done in %.1f s: held-out hair IoU %.3f, bust IoU %.3f (%s) -> %s", time.perf_counter() - t0,
              val["hair_iou"], val["bust_iou"], val["on"], out_dir)
     return out_dir
+
+
+def _refined_masks(tmp: Path, scene_dir: Path, masks_dir: Path, head_dir: Path, cfg, data=None, trainer=None) -> dict:
+    """Write ``tmp/masks_refined/`` from ``tmp/{hair,bust}.ply`` for every view of the scene.
+
+    Cameras: the scene's, in metres; for the views Stage I trained with camera refinement on, its
+    corrected poses (the meshes were fitted to those). Splits from ``data`` (train / val / dropped);
+    the oracle (no ``data``) marks every view "all".
+    """
+    from ..coarse.data import _metric_scene
+    from ..coarse.refined_masks import metric_cameras_from_unit, truth_mask_paths, write_refined_masks
+    from ..io.meshes import read_mesh
+    from ..io.scene import load_scene  # the scene folder's own masks (the metric scene drops them)
+
+    for name in ("hair.ply", "bust.ply"):
+        if not (tmp / name).is_file():
+            raise ValueError(f"{tmp / name}: missing; refined masks are rendered from Stage I's meshes "
+                             f"(set coarse.write_refined_masks: false to skip them)")
+    scene, _ = _metric_scene(scene_dir, head_dir)
+    cams = list(scene.cameras)
+    note = "scene cameras (metres)"
+    splits: dict[str, str] = {}
+    if data is not None:
+        splits = {n: "dropped" for n in scene.names}
+        splits.update({data.names[i]: "train" for i in data.train})
+        splits.update({data.names[i]: "val" for i in data.val})
+        if cfg.refine_cameras and trainer is not None:
+            import torch
+
+            with torch.no_grad():
+                fixed = metric_cameras_from_unit(trainer.cameras(), data.centre, data.radius)
+            where = {n: i for i, n in enumerate(scene.names)}
+            for k, n in enumerate(data.names):
+                cams[where[n]] = fixed[k]
+            note = "Stage I's refined cameras (metres) for the views it kept, the scene's for dropped views"
+    return write_refined_masks(tmp, read_mesh(tmp / "hair.ply"), read_mesh(tmp / "bust.ply"), scene.names, cams,
+                               masks_dir, splits=splits, truth_masks=truth_mask_paths(load_scene(scene_dir)),
+                               stride=cfg.refined_mask_stride, cameras_note=note)

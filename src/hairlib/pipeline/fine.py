@@ -88,6 +88,10 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
     if uses_render(cfg):
         from ..fine.render_loss import build_render_loss
 
+        from ..fine.render_loss import hair_mask_dir
+
+        log.info("fine: render-loss hair masks (mask_source %r) from %s", cfg.mask_source,
+                 hair_mask_dir(cfg, masks_dir, coarse_dir)[0])
         render_loss, render_modules = build_render_loss(scene, masks_dir, coarse_dir, cfg, scene_to_metres, dev)
     return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules), decoder
 
@@ -101,7 +105,9 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
     Args:
         cfg: the resolved :class:`hairlib.fine.config.FineConfig` (default: ``profile``'s); the method's
             loss switches are applied on top.
-        masks_dir: ``results/{subject}/masks`` (the render loss's hair masks).
+        masks_dir: ``results/{subject}/masks``: the render loss's hair masks when ``cfg.mask_source`` is
+            "input" (default); with "refined" they are Stage I's ``coarse_dir/masks_refined/hair/NNN.png``
+            (rule coarse, ``coarse.write_refined_masks``) and ``masks_dir`` is not read.
         threads: torch CPU threads (the rule's ``threads``); None leaves torch's setting.
     Writes ``out_dir``: strands.{hair,ply,usdc}, config.json, metrics.json, curves.csv, renders/,
     checkpoints/ (the last checkpoint; the resumable run lives in ``fine/runs/<method>-<key>/``).
@@ -193,7 +199,8 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
         stats = strand_stats(strands, f_bust, scalp_pts[np.isfinite(scalp_pts[..., 0])])
         _preview(tmp / "renders" / "strands_on_views.png", strands, scene)
         write_config(cfg, tmp / "config.json")
-        metrics = {"method": method, "unit_m": unit, "device": str(dev), "training": summary, "strands": stats,
+        metrics = {"method": method, "unit_m": unit, "device": str(dev), "mask_source": cfg.mask_source,
+                   "training": summary, "strands": stats,
                    "seconds": round(time.perf_counter() - t0, 2)}
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         out_dir.mkdir(parents=True, exist_ok=True)

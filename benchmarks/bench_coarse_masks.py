@@ -15,9 +15,12 @@ the two-sphere subject the Stage I tests use, written to a temporary folder. Ste
 2. Stage I (``--profile``'s CoarseConfig, backend grid unless ``--backend``) trained on the
    corrupted masks, in a temporary folder (nothing under results/ is changed).
 3. Hair masks of Stage I's meshes (first-hit ray casting, ``hairlib.coarse.evaluate.mask_ious``)
-   scored against the *true* masks, on the held-out views and on the training views (the
-   training views' renders are the refined masks Stage II could use), beside the corrupted
-   inputs' IoU on the same views. Success: the rendered IoU is above the corrupted inputs'.
+   scored against the *true* masks, on the held-out views and on the training views, beside the
+   corrupted inputs' IoU on the same views. Success: the rendered IoU is above the corrupted inputs'.
+4. The refined masks the entry function itself wrote (``coarse/masks_refined/hair/NNN.png``,
+   ``CoarseConfig.write_refined_masks``; what Stage II reads with ``mask_source: refined``) are
+   read back from that folder and scored against the truth too (column "written"); with
+   ``refined_mask_stride`` 1 they are the same first-hit masks as step 3, so the two columns agree.
 
 Writes ``coarse_masks_<subject>.{json,md}`` to ``--out``. The orientation maps were computed
 with the true masks (rule orientation masks them); only the mask inputs are corrupted.
@@ -109,6 +112,20 @@ def main(argv: list[str] | None = None) -> dict:
         metrics = json.loads((Path(out) / "metrics.json").read_text())
         hair_mesh, bust_mesh = read_mesh(Path(out) / "hair.ply"), read_mesh(Path(out) / "bust.ply")
         names = list(scene.names)
+        written = Path(out) / "masks_refined"
+        if cfg.write_refined_masks:
+            missing = [n for n in names if not (written / "hair" / f"{n}.png").is_file()]
+            if missing or not (written / "summary.json").is_file():
+                raise SystemExit(f"bench_coarse_masks: {written}: the entry function wrote no refined hair mask "
+                                 f"for view(s) {missing} (or no summary.json)")
+            summary = json.loads((written / "summary.json").read_text())
+            res["refined_masks"] = {"folder": "coarse/masks_refined (written by hairlib.pipeline.coarse.coarse)",
+                                    "views": len(summary["views"]), "stride": summary["stride"],
+                                    "cameras": summary["cameras"], "seconds": summary["seconds"],
+                                    "hair_iou_vs_input_mean": summary["means"]["all views"].get("hair_iou_vs_input")}
+        else:
+            written = None
+            res["refined_masks"] = None
         if args.clean_reference:
             ref = coarse(sd / "scene", truth, sd / "orientation", sd / "head", Path(td) / "coarse_clean", cfg,
                          run_root=Path(td) / "runs_clean")
@@ -126,11 +143,16 @@ def main(argv: list[str] | None = None) -> dict:
             for v, cam, mh, mb in zip(views, cams, gt_h, gt_b):
                 per_view[v] = {"rendered_hair_iou": mask_ious(hair_mesh, bust_mesh, [cam], [mh], [mb])[0],
                                "corrupted_input_iou": rep["views"][v]["iou"], "corruption": rep["views"][v]["kind"]}
+                if written is not None:
+                    per_view[v]["written_refined_iou"] = _file_iou(written / "hair" / f"{v}.png", mh)
                 if args.clean_reference:
                     per_view[v]["clean_reference_iou"] = mask_ious(*ref_meshes, [cam], [mh], [mb])[0]
             res[split] = {"views": per_view, "rendered_hair_iou_pooled": h_iou, "rendered_bust_iou_pooled": b_iou,
                           "rendered_hair_iou_mean": float(np.mean([p["rendered_hair_iou"] for p in per_view.values()])),
                           "corrupted_input_iou_mean": float(np.mean([p["corrupted_input_iou"] for p in per_view.values()]))}
+            if written is not None:
+                res[split]["written_refined_iou_mean"] = float(np.mean(
+                    [p["written_refined_iou"] for p in per_view.values()]))
         res["corruption"] = {k: rep[k] for k in ("dropped_views", "mean_iou_corrupted", "mean_iou_all")}
         res["stage1_metrics"] = {k: metrics.get(k) for k in ("backend", "steps", "train_seconds", "hair_iou", "bust_iou")}
         for split in ("val_views", "train_views"):
@@ -147,6 +169,26 @@ def main(argv: list[str] | None = None) -> dict:
     return res
 
 
+def _written_note(rm: dict | None) -> str:
+    """The report's sentence on the refined masks the rule path wrote."""
+    if not rm:
+        return ("Refined masks: not written by this run (coarse.write_refined_masks false, or a report made "
+                "before rule coarse wrote them); column \"written\" not run.")
+    return (f"Refined masks: written by rule coarse's entry function (`hairlib.pipeline.coarse.coarse`) to "
+            f"`coarse/masks_refined/` for all {rm['views']} views (stride {rm['stride']}, {rm['cameras']}, "
+            f"{rm['seconds']:.1f} s), read back from that folder for column \"written\" (the masks Stage II "
+            f"reads with `mask_source: refined`); the \"rendered\" columns re-cast the same meshes here.")
+
+
+def _file_iou(path: Path, truth: np.ndarray) -> float:
+    """Hair IoU of a written mask PNG against a true mask (both at 0.5)."""
+    from hairlib.io.images import read_mask
+
+    p, t = read_mask(path) >= 0.5, truth >= 0.5
+    union = (p | t).sum()
+    return float((p & t).sum() / union) if union else float("nan")
+
+
 def _markdown(r: dict, argv) -> str:
     lines = [f"# Stage I under corrupted hair masks: subject `{r['subject']}`", "",
              f"Command: `.venv/bin/python benchmarks/bench_coarse_masks.py {' '.join(argv or sys.argv[1:])}`; "
@@ -156,8 +198,10 @@ def _markdown(r: dict, argv) -> str:
              f"Corruption: per-view target IoU {r['target_iou']}, mean over corrupted views "
              f"{r['corruption']['mean_iou_corrupted']:.3f}, over all views {r['corruption']['mean_iou_all']:.3f}; "
              f"view(s) {r['corruption']['dropped_views']} lost half the hair.", "",
+             _written_note(r.get("refined_masks")), "",
              "| views | corrupted input hair IoU (mean) | Stage I rendered hair IoU vs truth (mean) | pooled | "
-             "repaired? | Stage I on the true masks (mean) |", "|---|---|---|---|---|---|"]
+             "repaired? | Stage I on the true masks (mean) | written refined masks vs truth (mean) |",
+             "|---|---|---|---|---|---|---|"]
     na = lambda d, k: f"{d[k]:.3f}" if k in d else "not run"  # noqa: E731
     for split, label in (("val_views", "held-out"), ("train_views", "training")):
         if split in r:
@@ -165,12 +209,14 @@ def _markdown(r: dict, argv) -> str:
             ok = "yes" if s["rendered_hair_iou_mean"] > s["corrupted_input_iou_mean"] else "NO"
             lines.append(f"| {label} ({len(s['views'])}) | {s['corrupted_input_iou_mean']:.3f} | "
                          f"{s['rendered_hair_iou_mean']:.3f} | {s['rendered_hair_iou_pooled']:.3f} | {ok} | "
-                         f"{na(s, 'clean_reference_iou_mean')} |")
-    lines += ["", "| view | split | corruption | input IoU | rendered IoU | on true masks |", "|---|---|---|---|---|---|"]
+                         f"{na(s, 'clean_reference_iou_mean')} | {na(s, 'written_refined_iou_mean')} |")
+    lines += ["", "| view | split | corruption | input IoU | rendered IoU | on true masks | written refined mask |",
+              "|---|---|---|---|---|---|---|"]
     for split in ("val_views", "train_views"):
         for v, p in (r.get(split) or {}).get("views", {}).items():
             lines.append(f"| {v} | {split[:-6]} | {p['corruption']} | {p['corrupted_input_iou']:.3f} | "
-                         f"{p['rendered_hair_iou']:.3f} | {na(p, 'clean_reference_iou')} |")
+                         f"{p['rendered_hair_iou']:.3f} | {na(p, 'clean_reference_iou')} | "
+                         f"{na(p, 'written_refined_iou')} |")
     return "\n".join(lines) + "\n"
 
 

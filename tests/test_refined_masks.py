@@ -79,7 +79,7 @@ def test_true_spheres_render_the_true_masks(tmp_path):
         assert _iou(h > 0.5, th) > 0.95 and _iou(b > 0.5, tb) > 0.85
         # the input masks are the exact ones: the summary's IoU is the same figure
         assert s["views"][f"{i:03d}"]["hair_iou_vs_input"] == pytest.approx(_iou(h > 0.5, th))
-        assert s["views"][f"{i:03d}"]["split"] == "all" and "hair_iou_vs_truth" not in s["views"][f"{i:03d}"]
+        assert s["views"][f"{i:03d}"]["split"] == "unsplit" and "hair_iou_vs_truth" not in s["views"][f"{i:03d}"]
     big = 64  # stride 2 at 64 px: rays through the 2 x 2 block centres, nearest up-sampled
     s2 = write_refined_masks(tmp_path / "c2", hair, bust, names, cs.ring_cameras(N_VIEWS, big), tmp_path / "none",
                              stride=2)

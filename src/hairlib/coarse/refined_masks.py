@@ -16,7 +16,7 @@ each s x s pixel block and copies it to the block (nearest up-sampling), cutting
 
 ``summary.json`` holds, per view, the IoU of each refined mask against the input mask Stage I was
 given (``results/{subject}/masks``), the view's split (``train`` / ``val`` held out / ``dropped`` by
-Stage I / ``all`` for the oracle), and, when the scene has ground truth (a synthetic subject: its
+Stage I / ``unsplit`` for the oracle), and, when the scene has ground truth (a synthetic subject: its
 ``scene/masks`` are the rendered truth, ``scene/gt/`` exists), the IoU of the refined *and* of the
 input masks against the truth; plus means per split. Masks are binarised at 0.5.
 """
@@ -99,7 +99,7 @@ def write_refined_masks(out_dir: str | Path, hair_mesh, bust_mesh, names: Sequen
         cameras: the views' cameras in metres (Camera objects).
         input_masks_dir: the masks Stage I was given (``results/{subject}/masks``); a view whose
             input mask is missing gets no input IoU (null).
-        splits: view name -> "train" | "val" | "dropped" | "all" (default "all").
+        splits: view name -> "train" | "val" | "dropped" | "unsplit" (default "unsplit": no training, the oracle).
         truth_masks: kind -> view name -> path of the true mask (synthetic subjects), or None.
         stride: ray-casting stride in pixels (``CoarseConfig.refined_mask_stride``).
         cameras_note: what ``cameras`` are (recorded in the summary).
@@ -120,7 +120,7 @@ def write_refined_masks(out_dir: str | Path, hair_mesh, bust_mesh, names: Sequen
     for name, cam in zip(names, cameras):
         pred = render_masks(joined, nh, cam, stride)
         shape = pred["hair"].shape
-        row: dict = {"split": splits.get(name, "all")}
+        row: dict = {"split": splits.get(name, "unsplit")}
         for k in KINDS:
             p = root / k / f"{name}.png"
             p.parent.mkdir(parents=True, exist_ok=True)

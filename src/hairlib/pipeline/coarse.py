@@ -123,7 +123,7 @@ def _refined_masks(tmp: Path, scene_dir: Path, masks_dir: Path, head_dir: Path, 
 
     Cameras: the scene's, in metres; for the views Stage I trained with camera refinement on, its
     corrected poses (the meshes were fitted to those). Splits from ``data`` (train / val / dropped);
-    the oracle (no ``data``) marks every view "all".
+    the oracle (no ``data``) marks every view "unsplit".
     """
     from ..coarse.data import _metric_scene
     from ..coarse.refined_masks import metric_cameras_from_unit, truth_mask_paths, write_refined_masks

@@ -24,6 +24,10 @@ BLOCKS = {
     "video": (SUBJECT["video"], "video", {}),
     "prior": (SCHEMA["properties"]["prior"], "strand_dataset", {}),
     "evaluation": (SCHEMA["properties"]["evaluation"], "evaluation", {}),
+    "masks": (SUBJECT["masks"], "masks", {}),
+    "landmarks": (SUBJECT["landmarks"], "landmarks", {}),
+    "head": (SCHEMA["properties"]["head"], "head", {}),
+    "orientation": (SCHEMA["properties"]["orientation"], "orientation", {}),
 }
 NOT_FIELDS = {"fine_methods"}  # the workflow's own list of Stage II methods to evaluate
 

@@ -108,8 +108,8 @@ def _cmd_orient(a: argparse.Namespace) -> int:
 def _cmd_masks(a: argparse.Namespace) -> int:
     from .pipeline.preprocess import masks
 
-    opts = {"venv": a.mp_venv} if a.backend == "portrait" else {}
-    masks(a.scene, a.out, a.backend, opts, segnet=a.model, device=a.device)
+    masks(a.scene, a.out, {"backend": a.backend}, segnet=a.model, device=a.device,
+          venv=a.mp_venv if a.backend == "portrait" else None)
     print(f"masks written to {a.out}")
     return 0
 
@@ -117,9 +117,8 @@ def _cmd_masks(a: argparse.Namespace) -> int:
 def _cmd_landmarks(a: argparse.Namespace) -> int:
     from .pipeline.preprocess import landmarks
 
-    opts = {"synthetic": {"noise_px": a.noise_px}, "provided": {"landmarks_dir": a.path},
-            "mediapipe": {"venv": a.venv}}[a.backend]
-    landmarks(a.scene, a.out, a.backend, {k: v for k, v in opts.items() if v is not None})
+    cfg = {"backend": a.backend, "noise_px": a.noise_px, "path": None if a.path is None else str(a.path)}
+    landmarks(a.scene, a.out, cfg, venv=a.venv)
     print(f"landmarks written to {a.out}")
     return 0
 

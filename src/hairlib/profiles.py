@@ -34,6 +34,10 @@ STAGES: dict[str, str] = {
     "fine": "hairlib.fine.config",
     "surface": "hairlib.surface.config",
     "coarse": "hairlib.coarse.config",
+    "head": "hairlib.head.config",
+    "masks": "hairlib.preprocess.masks_config",
+    "landmarks": "hairlib.preprocess.landmarks_config",
+    "orientation": "hairlib.preprocess.orientation_config",
 }
 
 

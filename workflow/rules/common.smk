@@ -146,34 +146,50 @@ def synthetic_video_settings(wildcards):
     return settings
 
 
-def landmark_backend(sid):
-    backend = SUBJECTS[sid]["landmarks"]["backend"]
+def landmark_settings(sid):
+    """The resolved LandmarksConfig of a subject as a dict: subjects[sid].landmarks over the profile's,
+    backend 'auto' resolved by the subject's kind (synthetic for synthetic subjects and synthetic
+    videos, mediapipe otherwise), the global seed added to its seed."""
+    key = f"subjects[{sid}].landmarks"
+    over = dict(SUBJECTS[sid].get("landmarks") or {})
+    cfg = stage_config("landmarks", PROFILE, over, key)
+    backend = cfg.backend
     if backend == "auto":
-        return "synthetic" if SUBJECTS[sid]["kind"] == "synthetic" or is_synthetic_video(sid) else "mediapipe"
-    return backend
+        backend = "synthetic" if SUBJECTS[sid]["kind"] == "synthetic" or is_synthetic_video(sid) else "mediapipe"
+    if backend == "provided" and not cfg.path:
+        raise ValueError(f"config key '{key}.path' is required for backend 'provided'")
+    over.update(backend=backend, seed=int(cfg.seed) + int(config["seed"]))
+    return stage_params("landmarks", over, key)
 
 
-def landmark_options(sid):
-    lm, backend = SUBJECTS[sid]["landmarks"], landmark_backend(sid)
-    if backend == "synthetic":
-        return {"noise_px": float(lm["noise_px"]), "seed": int(config["seed"])}
-    if backend == "provided":
-        if "path" not in lm:
-            raise ValueError(f"config key 'subjects[{sid}].landmarks.path' is required for backend 'provided'")
-        return {"landmarks_dir": lm["path"]}
-    return {"venv": config["mediapipe_venv"]}
+def landmark_backend(sid):
+    return landmark_settings(sid)["backend"]
+
+
+def mask_settings(sid):
+    """The resolved MasksConfig of a subject as a dict: subjects[sid].masks over the profile's,
+    backend 'auto' resolved: provided for synthetic subjects, synthetic videos (their rendered
+    masks travel into the scene) and multiview folders with masks/hair, portrait otherwise (real
+    photos: video, H3DS, multiview without hair masks; issue #15)."""
+    key = f"subjects[{sid}].masks"
+    over = dict(SUBJECTS[sid].get("masks") or {})
+    cfg = stage_config("masks", PROFILE, over, key)
+    backend = cfg.backend
+    if backend == "auto":
+        s = SUBJECTS[sid]
+        if is_synthetic_video(sid) or s["kind"] == "synthetic" or (
+                s["kind"] == "multiview" and (Path(s["path"]) / "masks" / "hair").is_dir()):
+            backend = "provided"
+        else:
+            backend = "portrait"
+    if backend == "onnx" and not (cfg.onnx and "model_path" in cfg.onnx):
+        raise ValueError(f"config key '{key}.onnx' (with model_path) is required for backend 'onnx'")
+    over["backend"] = backend
+    return stage_params("masks", over, key)
 
 
 def mask_backend(sid):
-    backend = SUBJECTS[sid]["masks"]["backend"]
-    if backend == "auto":
-        if is_synthetic_video(sid):  # the rendered hair / person masks travel into the scene
-            return "provided"
-        s = SUBJECTS[sid]
-        if s["kind"] == "synthetic" or (s["kind"] == "multiview" and (Path(s["path"]) / "masks" / "hair").is_dir()):
-            return "provided"
-        return "portrait"  # real photos (video, H3DS, multiview without hair masks), issue #15
-    return backend
+    return mask_settings(sid)["backend"]
 
 
 def mask_inputs(wildcards):
@@ -183,25 +199,32 @@ def mask_inputs(wildcards):
     return inputs
 
 
-def mask_options(sid):
-    backend = mask_backend(sid)
-    if backend == "onnx":
-        if "onnx" not in SUBJECTS[sid]["masks"]:
-            raise ValueError(f"config key 'subjects[{sid}].masks.onnx' is required for backend 'onnx'")
-        return {"onnx": SUBJECTS[sid]["masks"]["onnx"]}
-    if backend == "portrait":
-        return {"venv": config["mediapipe_venv"], "portrait": dict(SUBJECTS[sid]["masks"].get("portrait") or {})}
-    return {}
+def mediapipe_venv(uses):
+    """The MediaPipe venv (config key mediapipe_venv) for a job whose backend runs MediaPipe, else
+    None (so a changed venv path reruns only those jobs)."""
+    return config["mediapipe_venv"] if uses else None
+
+
+def head_settings(sid):
+    """The resolved HeadConfig for a subject as a dict: config key head over the profile's, '{subject}'
+    in head.mesh replaced by the subject id, the global seed added to its seed."""
+    over = dict(config.get("head") or {})
+    cfg = stage_config("head", PROFILE, over, "head")
+    if cfg.backend == "mesh" and not cfg.mesh:
+        raise ValueError("config key 'head.mesh': required with head.backend 'mesh'")
+    if cfg.mesh:
+        over["mesh"] = cfg.mesh.replace("{subject}", sid)
+    over["seed"] = int(cfg.seed) + int(config["seed"])
+    return stage_params("head", over, "head")
 
 
 def head_inputs(wildcards):
     """Inputs of rule head: the landmarks for head.backend 'landmarks', the head mesh (config key
     head.mesh, '{subject}' replaced) for 'mesh' (issue #13)."""
     inputs = {"scene": f"results/{wildcards.subject}/scene", "masks": f"results/{wildcards.subject}/masks"}
-    if config["head"].get("backend", "landmarks") == "mesh":
-        if not config["head"].get("mesh"):
-            raise ValueError("config key 'head.mesh': required with head.backend 'mesh'")
-        inputs["mesh"] = config["head"]["mesh"].replace("{subject}", wildcards.subject)
+    cfg = head_settings(wildcards.subject)
+    if cfg["backend"] == "mesh":
+        inputs["mesh"] = cfg["mesh"]
     else:
         inputs["landmarks"] = f"results/{wildcards.subject}/landmarks"
     return inputs

@@ -9,6 +9,7 @@ rule orientation:
     output:
         maps=directory("results/{subject}/orientation"),
     params:
+        config=stage_params("orientation", config.get("orientation"), "orientation"),
         code=entry_hash("hairlib.pipeline.preprocess:orientation"),
     log:
         "logs/orientation/{subject}.log",
@@ -28,8 +29,8 @@ rule landmarks:
     output:
         landmarks=directory("results/{subject}/landmarks"),
     params:
-        backend=lambda wc: landmark_backend(wc.subject),
-        options=lambda wc: landmark_options(wc.subject),
+        config=lambda wc: landmark_settings(wc.subject),
+        venv=lambda wc: mediapipe_venv(landmark_backend(wc.subject) == "mediapipe"),
         code=entry_hash("hairlib.pipeline.preprocess:landmarks"),
     log:
         "logs/landmarks/{subject}.log",
@@ -49,7 +50,7 @@ rule head:
     output:
         head=directory("results/{subject}/head"),
     params:
-        model=config["head"],
+        config=lambda wc: head_settings(wc.subject),
         device=config["device"],
         code=entry_hash("hairlib.pipeline.preprocess:head_fit"),
     log:
@@ -71,8 +72,8 @@ rule masks:
     output:
         masks=directory("results/{subject}/masks"),
     params:
-        backend=lambda wc: mask_backend(wc.subject),
-        options=lambda wc: mask_options(wc.subject),
+        config=lambda wc: mask_settings(wc.subject),
+        venv=lambda wc: mediapipe_venv(mask_backend(wc.subject) == "portrait"),
         device=config["device"],
         code=entry_hash("hairlib.pipeline.preprocess:masks"),
     log:

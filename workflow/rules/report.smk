@@ -27,7 +27,7 @@ rule h3ds_eval:
         csv="results/{subject}/eval/h3ds_coarse.csv",
     params:
         settings=lambda wc: dict(config.get("h3ds_eval") or {}),
-        head_model=config["head"]["model"],
+        head_model=lambda wc: head_settings(wc.subject)["model"],
         code=entry_hash("hairlib.pipeline.h3ds:h3ds_eval"),
     log:
         "logs/h3ds_eval/{subject}.log",

@@ -1,10 +1,11 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 description: >
   Configuration of the hairlib workflow. A stage's keys (subjects[].synthetic,
-  subjects[].video, prior, evaluation) are fields of its typed config (a frozen dataclass, one
-  instance per profile, hairlib.profiles.STAGES): their defaults live there and only there, and
-  this schema describes them without restating them; the workflow-wide keys (profile, device,
-  seed, masks, landmarks, head) keep their defaults here.
+  subjects[].video, subjects[].masks, subjects[].landmarks, head, orientation, prior, evaluation)
+  are fields of its typed config (a frozen dataclass, one instance per profile,
+  hairlib.profiles.STAGES): their defaults live there and only there, and this schema describes
+  them without restating them; the workflow-wide keys (profile, device, seed, mediapipe_venv)
+  keep their defaults here.
 type: object
 additionalProperties: false
 properties:
@@ -52,7 +53,9 @@ properties:
           description: Input folder or file for 'multiview', 'h3ds' and 'video' subjects (absolute, or relative to the working directory).
           type: string
         masks:
-          description: How hair and bust masks are obtained for this subject.
+          description: >
+            How hair and bust masks are obtained for this subject: fields of
+            hairlib.preprocess.masks_config.MasksConfig (defaults there, one per profile).
           type: object
           additionalProperties: false
           default: {}
@@ -66,7 +69,6 @@ properties:
                 venv, plus the learned network's hair refined by a colour model; see 'portrait').
               type: string
               enum: [auto, provided, onnx, learned, portrait]
-              default: auto
             onnx:
               description: >
                 For 'onnx': keys of hairlib.preprocess.masks.OnnxMaskConfig (model_path, input_size,
@@ -78,8 +80,25 @@ properties:
                 (person_source, min_detection_confidence, timeout_s, refine: keys of
                 hairlib.preprocess.portrait_refine.RefineConfig).
               type: object
+            post:
+              description: >
+                Clean-up of every backend's probabilities: keys of
+                hairlib.preprocess.mask_common.PostprocessConfig (threshold, max_hole_frac,
+                min_island_frac; areas as fractions of the image area).
+              type: object
+              additionalProperties: false
+              properties:
+                threshold: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+                max_hole_frac: {type: number, minimum: 0}
+                min_island_frac: {type: number, minimum: 0}
+            min_views:
+              description: Fewest views with usable masks; fewer stop the rule naming the dropped views.
+              type: integer
+              minimum: 1
         landmarks:
-          description: How 2D facial landmarks (68-point iBUG layout) are obtained for this subject.
+          description: >
+            How 2D facial landmarks (68-point iBUG layout) are obtained for this subject: fields of
+            hairlib.preprocess.landmarks_config.LandmarksConfig (defaults there, one per profile).
           type: object
           additionalProperties: false
           default: {}
@@ -91,15 +110,31 @@ properties:
                 'path'), 'mediapipe' (face mesh mapped to 68 points, in its own venv).
               type: string
               enum: [auto, synthetic, provided, mediapipe]
-              default: auto
             path:
               description: Folder of NNN.txt (68 lines 'x y [confidence]') or NNN.npy files, for 'provided'.
               type: string
             noise_px:
-              description: Gaussian pixel noise of the 'synthetic' backend.
+              description: Gaussian pixel noise of the 'synthetic' backend, pixels per coordinate.
               type: number
               minimum: 0
-              default: 2.0
+            seed:
+              description: Noise seed of the 'synthetic' backend; added to the global seed.
+              type: integer
+              minimum: 0
+            min_visible:
+              description: "'synthetic': fewest visible points for a view to count as having a face."
+              type: integer
+              minimum: 1
+              maximum: 68
+            min_detection_confidence:
+              description: "'mediapipe': face-mesh detection threshold."
+              type: number
+              exclusiveMinimum: 0
+              exclusiveMaximum: 1
+            timeout_s:
+              description: "'mediapipe': limit of the MediaPipe worker (all views together), seconds."
+              type: number
+              exclusiveMinimum: 0
         synthetic:
           description: Generator settings for 'synthetic' subjects (ignored for other kinds); unset sizes come from the profile.
           type: object
@@ -309,7 +344,9 @@ properties:
               type: integer
               minimum: 0
   head:
-    description: The head model fitted to every subject's landmarks (issue #3) or to a given head mesh (issue #13).
+    description: >
+      The head model fitted to every subject's landmarks (issue #3) or to a given head mesh (issue #13):
+      fields of hairlib.head.config.HeadConfig (defaults there, one per profile).
     type: object
     additionalProperties: false
     default: {}
@@ -321,7 +358,6 @@ properties:
           for subjects without a visible face; hairlib.head.fit_mesh).
         type: string
         enum: [landmarks, mesh]
-        default: landmarks
       mesh:
         description: >
           Head mesh or point cloud of the 'mesh' backend (.obj/.ply/.stl/.off, .xyz, .npy (N, 3) or .npz
@@ -332,7 +368,6 @@ properties:
           'template' (hairlib's procedural bust in FLAME layout, shipped), or the path of a
           FLAME generic_model.pkl or of a head model .npz in hairlib's FLAME layout.
         type: string
-        default: template
       landmark_embedding:
         description: FLAME landmark embedding (.npy/.npz); default landmark_embedding.npy beside the model.
         type: string
@@ -342,7 +377,100 @@ properties:
       silhouette:
         description: Add the bust-mask silhouette term to the landmark fit (slower; fits neck and shoulders too).
         type: boolean
-        default: false
+      num_shape:
+        description: Shape components fitted by the landmark fit (absent - all of the model's).
+        type: integer
+        minimum: 1
+      noise_px:
+        description: Assumed landmark noise of the landmark fit, pixels (sets the default shape_reg).
+        type: number
+        exclusiveMinimum: 0
+      shape_reg:
+        description: Weight lambda of the shape prior lambda ||beta||^2 (absent - noise_px^2 / (2 N)).
+        type: number
+        minimum: 0
+      huber_px:
+        description: Delta of the pseudo-Huber reprojection loss, pixels.
+        type: number
+        exclusiveMinimum: 0
+      silhouette_weight:
+        description: Weight of the silhouette term (with silhouette).
+        type: number
+        minimum: 0
+      stage_iters:
+        description: L-BFGS iterations of stage 1 (similarity) and stage 2 (similarity and shape).
+        type: array
+        items: {type: integer, minimum: 1}
+        minItems: 2
+        maxItems: 2
+      num_sample_vertices:
+        description: Model vertices sampled for the silhouette term.
+        type: integer
+        minimum: 1
+      seed:
+        description: Seed of the silhouette samples; added to the global seed.
+        type: integer
+        minimum: 0
+      mesh_fit:
+        description: >
+          Sizes, weights and seed of the 'mesh' backend: keys of hairlib.head.config.MeshFitSettings
+          (target_samples, model_samples, search_samples, search_iters, refine_starts, icp_iters,
+          rounds, lbfgs_iters, huber, point_weight, normal_weight, shape_reg, trim, seed).
+        type: object
+  orientation:
+    description: >
+      Gabor filter bank and post-processing of the orientation maps: fields of
+      hairlib.preprocess.orientation.OrientationConfig (defaults there, the paper's bank, equal in
+      every profile; hairlib.preprocess.orientation_config).
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      num_angles:
+        description: Orientation bins A (angles i pi / A).
+        type: integer
+        minimum: 2
+        maximum: 255
+      sigma_x:
+        description: Gaussian std across the stripes (along the carrier), pixels.
+        type: number
+        exclusiveMinimum: 0
+      sigma_y:
+        description: Gaussian std along the stripes (the hair direction), pixels.
+        type: number
+        exclusiveMinimum: 0
+      frequency:
+        description: Carrier frequency, cycles per pixel.
+        type: number
+        exclusiveMinimum: 0
+      phase:
+        description: Carrier phase offset, radians.
+        type: number
+      kernel_size:
+        description: Odd side of every kernel, pixels.
+        type: integer
+        minimum: 3
+      dog:
+        description: Apply the difference of Gaussians before filtering.
+        type: boolean
+      dog_sigmas:
+        description: (fine, coarse) sigmas of the difference of Gaussians, pixels.
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 2
+        maxItems: 2
+      confidence_cap:
+        description: Upper bound of the confidence 1 / Var^2.
+        type: number
+        exclusiveMinimum: 0
+      min_response:
+        description: Pixels whose summed filter response (grey units) is below this carry no signal.
+        type: number
+        minimum: 0
+      method:
+        description: "'fft' or 'direct' (per-kernel filtering, slower, for checks)."
+        type: string
+        enum: [fft, direct]
   prior:
     description: Training data of the shared hair prior (issue #5).
     type: object

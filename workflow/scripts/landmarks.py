@@ -3,4 +3,4 @@ from hairlib.pipeline.preprocess import landmarks
 from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
-landmarks(snakemake.input.scene, snakemake.output.landmarks, snakemake.params.backend, dict(snakemake.params.options))
+landmarks(snakemake.input.scene, snakemake.output.landmarks, dict(snakemake.params.config), venv=snakemake.params.venv)

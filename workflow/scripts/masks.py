@@ -3,5 +3,6 @@ from hairlib.pipeline.preprocess import masks
 from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
-masks(snakemake.input.scene, snakemake.output.masks, snakemake.params.backend, dict(snakemake.params.options),
-      segnet=snakemake.input.get("segnet"), device=snakemake.params.device, threads=snakemake.threads)
+masks(snakemake.input.scene, snakemake.output.masks, dict(snakemake.params.config),
+      segnet=snakemake.input.get("segnet"), device=snakemake.params.device, threads=snakemake.threads,
+      venv=snakemake.params.venv)

@@ -3,4 +3,5 @@ from hairlib.pipeline.preprocess import orientation
 from hairlib.pipeline.common import setup_logging
 
 setup_logging(snakemake.log[0])
-orientation(snakemake.input.scene, snakemake.output.maps, masks_dir=snakemake.input.masks, threads=snakemake.threads)
+orientation(snakemake.input.scene, snakemake.output.maps, dict(snakemake.params.config),
+            masks_dir=snakemake.input.masks, threads=snakemake.threads)

@@ -42,42 +42,10 @@ from scipy.spatial import cKDTree
 
 from hairlib.geometry.similarity import umeyama
 from hairlib.head.lbs import HeadLayer, batch_rodrigues
+from hairlib.head.config import MeshFitSettings  # noqa: F401 - re-exported: the mesh fit's sizes (HeadConfig.mesh_fit)
 from hairlib.head.model import HeadModel
 
 log = logging.getLogger("hairlib.head")
-
-
-@dataclass(frozen=True)
-class MeshFitSettings:
-    """Sizes and weights of the mesh fit."""
-
-    target_samples: int = 8000
-    """points drawn on the target (area-uniform on a mesh, a random subset of a cloud)."""
-    model_samples: int = 5000
-    """model vertices used (a fixed random subset)."""
-    search_samples: int = 600
-    """points of each set in the search over starting rotations."""
-    search_iters: int = 12
-    """trimmed similarity-ICP iterations per starting rotation in the search."""
-    refine_starts: int = 3
-    """best starts refined on all samples."""
-    icp_iters: int = 25
-    """trimmed similarity-ICP iterations of each refined start."""
-    rounds: int = 6
-    """stage-2 rounds (nearest neighbours recomputed before each; the first fits the similarity only)."""
-    lbfgs_iters: int = 50
-    """L-BFGS iterations per round."""
-    huber: float = 0.005
-    """delta of the pseudo-Huber residuals, model metres (the loss is in units of delta^2)."""
-    point_weight: float = 0.05
-    """weight of the point-to-point Chamfer beside the point-to-plane one."""
-    normal_weight: float = 0.02
-    """w_n: weight of the unoriented normal term."""
-    shape_reg: float = 1e-6
-    """lambda on ||beta||^2."""
-    trim: float = 2.5
-    """ICP drops pairs farther than ``trim`` x their median distance."""
-    seed: int = 0
 
 
 @dataclass

@@ -206,7 +206,8 @@ properties:
           description: >
             Stage I (rule coarse, issue #13) overrides for this subject: keys of
             hairlib.coarse.config.CoarseConfig (backend grid | mlp | oracle, iterations, grid_res,
-            holdout, refine_cameras, w_*, ...); unset keys come from the profile.
+            holdout, refine_cameras, write_refined_masks (coarse/masks_refined/, issue #15), w_*, ...);
+            unset keys come from the profile.
           type: object
           default: {}
           properties:
@@ -224,7 +225,8 @@ properties:
           description: >
             Stage II (rule fine, issue #16) overrides for this subject: keys of
             hairlib.fine.config.FineConfig (iterations, strands_per_iter, texture_resolution,
-            losses: {vol, chm, orient, silhouette, rgb, prior, w_*}, ...); sizes default to the profile.
+            losses: {vol, chm, orient, silhouette, rgb, prior, w_*}, mask_source: input | refined (the
+            render loss's hair masks: rule masks, or Stage I's coarse/masks_refined), ...); sizes default to the profile.
           type: object
         video:
           description: >

@@ -11,8 +11,8 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from hairlib.coarse.evaluate import (
-    COLUMNS, bust_chamfer_mm, coverage, mask_ious, orientation_median_deg, strand_points_tangents, tightness,
-    visible_in_depth, write_coarse_table,
+    COLUMNS, bust_chamfer_mm, coverage, first_layer_zbuffers, mask_ious, orientation_median_deg,
+    strand_points_tangents, surface_recall_precision, tightness, visible_in_depth, write_coarse_table,
 )
 from hairlib.coarse.grids import SDFGrid
 from hairlib.geometry.rigs import intrinsics, look_at
@@ -137,6 +137,59 @@ def test_strand_points_and_depth_visibility():
     depth = np.full((32, 32), 0.9)  # a wall 0.9 m in front of the camera hides the strand at 1.0 m
     assert not visible_in_depth(P, [cam], [depth], 0.004).any()
     assert visible_in_depth(P, [cam], [np.full((32, 32), 1.0)], 0.004).all()
+
+
+def two_sheets(cam, z_front=0.95, z_back=0.97, n=40):
+    """Two parallel sheets of points facing ``cam`` (at +z 1 m looking at the origin), 1 mm apart in x / y,
+    covering the central part of its image: world z = 1 - z_front and 1 - z_back."""
+    g = np.linspace(-0.02, 0.02, n)
+    X, Y = np.meshgrid(g, g)
+    sheet = lambda zc: np.stack([X.ravel(), Y.ravel(), np.full(X.size, 1.0 - zc)], 1)
+    return sheet(z_front), sheet(z_back)
+
+
+def test_first_layer_visibility_of_two_sheets():
+    cam = camera((0.0, 0.0, 1.0), size=32)
+    front, back = two_sheets(cam)
+    P = np.concatenate([front, back])
+    far = np.full((32, 32), np.inf)  # a depth map that sees nothing (e.g. a mean z behind both sheets)
+    zb = first_layer_zbuffers(P, [cam], [far])[0]
+    vis = visible_in_depth(P, [cam], [zb], 0.002)
+    assert vis[:len(front)].all() and not vis[len(front):].any()  # only the front sheet, 2 cm ahead
+    # the old depth-map test with this (too deep) depth map calls both sheets visible
+    assert visible_in_depth(P, [cam], [far], 0.004).all()
+    # the z-buffer is the front sheet's z where the sheets project, the depth map elsewhere
+    hit = np.isfinite(zb)
+    assert hit.sum() >= 9 and np.allclose(zb[hit], 0.95)  # the sheets span ~4 x 4 pixels
+    # a bust 0.9 m from the camera in front of both sheets hides everything
+    bust = np.full((32, 32), 0.9)
+    zb2 = first_layer_zbuffers(P, [cam], [bust])[0]
+    assert np.allclose(zb2, 0.9) and not visible_in_depth(P, [cam], [zb2], 0.002).any()
+    # a second camera behind the sheets sees the back sheet only
+    cam2 = camera((0.0, 0.0, -1.0), size=32)
+    zbs = first_layer_zbuffers(P, [cam, cam2], [far, far])
+    vis2 = visible_in_depth(P, [cam, cam2], zbs, 0.002)
+    assert vis2.all()
+    only_back = visible_in_depth(P, [cam2], zbs[1:], 0.002)
+    assert only_back[len(front):].all() and not only_back[:len(front)].any()
+
+
+def test_surface_recall_precision_on_a_plane():
+    cam = camera((0.0, 0.0, 1.0), size=32)
+    front, back = two_sheets(cam)
+    P = np.concatenate([front, back])
+    vis = np.zeros(len(P), bool)
+    vis[:len(front)] = True
+    # S: the front sheet's plane, half of it (x < 0): recall ~ 0.5 (points within 5 mm of the cut edge count)
+    S = trimesh.Trimesh([[-0.03, -0.03, 0.05], [0.0, -0.03, 0.05], [0.0, 0.03, 0.05], [-0.03, 0.03, 0.05]],
+                        [[0, 1, 2], [0, 2, 3]], process=False)
+    s_pts, _ = trimesh.sample.sample_surface(S, 5000, seed=0)
+    rec, prec, d = surface_recall_precision(S, s_pts, P, vis, cKDTree(P), 0.005)
+    expected = float(((front[:, 0] <= 0.005)).mean())
+    assert rec == pytest.approx(expected) and np.isnan(d[~vis]).all()
+    # S's samples: those with x < -0.025 or |y| > 0.025 are farther than 5 mm from every sheet point
+    near = (s_pts[:, 0] >= -0.025) & (np.abs(s_pts[:, 1]) <= 0.025)
+    assert prec == pytest.approx(near.mean(), abs=0.01)
 
 
 def test_coarse_table_columns_and_missing_values(tmp_path):

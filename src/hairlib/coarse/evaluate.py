@@ -19,9 +19,22 @@ oracle -- is scored by the same code. World frame, metres (metric scenes only); 
 * ``gabor_median_deg``: median undirected error of the per-view Gabor maps (results/{subject}/
   orientation) against the projected GT directions on GT hair pixels, all views pooled
   (the per-view protocol of benchmarks/bench_orientation_synthetic.py).
-* ``surface_recall``: share of the GT strand points visible in some view (within ``depth_tol`` of
-  the GT depth map) that lie within 5 mm of S; ``surface_precision``: share of S's samples
-  (``points.npz``) within 5 mm of a GT strand point.
+* ``surface_recall``: share of the GT strand points visible in some view that lie within 5 mm of S;
+  ``surface_precision``: share of S's samples (``points.npz``) within 5 mm of a GT strand point.
+
+  "Visible" is FIRST-LAYER visibility (:func:`first_layer_zbuffers`): per view, a z-buffer holding at
+  each pixel the smallest camera z of ALL the densified GT strand points that project to it (nearest
+  pixel, ``np.minimum.at``), combined by ``min()`` with the GT depth map so that the bust (and any hair
+  the points miss) still occludes; a point is visible in the view when it lies inside the frame and
+  within ``EvalSettings.visible_tol`` of that z-buffer (or in front of it). Why not the GT depth map
+  alone: the synthetic renderer's depth (``hairlib.synth.render``) is the per-pixel MEAN z of the first
+  hits over the pixel footprint, and our subjects carry ~10k thick strands, far sparser than real hair,
+  so some of a pixel's samples pass between the outer strands and hit deeper ones: the mean sits behind
+  the outer layer, and with a few-mm tolerance points up to about a centimetre inside the hair volume
+  counted as "visible" although no surface can show them (on the synth1 oracle, 2 mm tubes: their
+  distance to the whole marching-cubes hair mesh has a median of several mm, against 2.2 mm for the
+  first layer). The depth-map figure is still reported, as ``surface_recall_depthmap`` in the details
+  (tolerance ``depth_tol``).
 """
 
 from __future__ import annotations
@@ -55,8 +68,13 @@ class EvalSettings:
     coverage_mm: float = 2.0
     tightness_mm: float = 10.0
     near_surface_mm: float = 5.0
+    visible_tol: float = 0.002
+    """first-layer visibility (module docstring): a GT strand point is visible in a view when its camera z
+    is within this of the view's z-buffer (min of the strand points' z and the GT depth map), metres;
+    twice ``point_spacing``, so the points of the front strand itself that share a pixel with a
+    nearer point of it (a strand inclined to the ray) still count."""
     depth_tol: float = 0.004
-    """a GT strand point is visible in a view when its depth is within this of the GT depth map, metres."""
+    """the old visibility of ``surface_recall_depthmap`` (details only): within this of the GT depth map, metres."""
     max_gt_points: int = 200_000
     """GT strand points used (a seeded subset of the densified strands)."""
     point_spacing: float = 0.001
@@ -100,6 +118,48 @@ def visible_in_depth(points: np.ndarray, cameras: Sequence, depths: Sequence[np.
         d[ok] = depth[r[ok].astype(int), c[ok].astype(int)]
         seen |= ok & (z <= d + tol)
     return seen
+
+
+def first_layer_zbuffers(points: np.ndarray, cameras: Sequence, depths: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Per view, the first-layer z-buffer of the module docstring: (H, W) float64 camera z, metres.
+
+    Args:
+        points: (P, 3) world metres, ALL the densified GT strand points (a subset leaves holes
+            through which deeper points would count as visible).
+        cameras: one per view. depths: (H, W) GT depth maps (camera z, inf: background), one per view.
+    Returns:
+        ``min(depth, min z of the points projecting to the pixel)`` per view (inf where neither has one).
+    """
+    P = np.asarray(points, np.float64)
+    out = []
+    for cam, depth in zip(cameras, depths):
+        uv, z = cam.project(P)
+        c, r = np.rint(uv[:, 0]), np.rint(uv[:, 1])
+        ok = (z > 0) & (c >= 0) & (r >= 0) & (c < depth.shape[1]) & (r < depth.shape[0])
+        zb = np.full(depth.shape, np.inf)
+        np.minimum.at(zb, (r[ok].astype(np.int64), c[ok].astype(np.int64)), z[ok])
+        out.append(np.minimum(zb, np.asarray(depth, np.float64)))
+    return out
+
+
+def surface_recall_precision(S: trimesh.Trimesh, s_points: np.ndarray, gt_points: np.ndarray, visible: np.ndarray,
+                             strand_tree: cKDTree, tol: float) -> tuple[float, float, np.ndarray]:
+    """``surface_recall`` and ``surface_precision`` (module docstring) and the (N,) distances, metres, of the
+    visible ``gt_points`` to S (NaN elsewhere).
+
+    Args:
+        S: the visible surface mesh. s_points: (M, 3) its samples (``points.npz``).
+        gt_points: (N, 3) GT strand points; visible: (N,) bool, which of them are visible.
+        strand_tree: KD-tree over all GT strand points. tol: the 5 mm threshold, metres.
+    """
+    from hairlib.surface.distance import MeshDistance
+
+    d = np.full(len(gt_points), np.nan)
+    if visible.any():
+        d[visible] = MeshDistance(S)(gt_points[visible])
+    recall = float((d[visible] <= tol).mean()) if visible.any() else float("nan")
+    dp, _ = strand_tree.query(np.asarray(s_points, np.float64), distance_upper_bound=tol * 1.01)
+    return recall, float((dp <= tol).mean()), d
 
 
 # ---------------------------------------------------------------- the figures
@@ -275,8 +335,10 @@ def evaluate_coarse_details(coarse_dir: str | Path, surface_dir: str | Path, sce
     d_S = MeshDistance(S)(Ps)
     near = d_S <= st.near_surface_mm * 1e-3
     orient = orientation_median_deg(hair_grid, Ps[near], Ts[near])
-    vis = visible_in_depth(Ps, scene.cameras, depths, st.depth_tol)
+    vis = visible_in_depth(Ps, scene.cameras, first_layer_zbuffers(P, scene.cameras, depths), st.visible_tol)
     recall = float(near[vis].mean()) if vis.any() else float("nan")
+    vis_depth = visible_in_depth(Ps, scene.cameras, depths, st.depth_tol)
+    recall_depthmap = float(near[vis_depth].mean()) if vis_depth.any() else float("nan")
     dp, _ = tree.query(s_points, distance_upper_bound=st.near_surface_mm * 1e-3 * 1.01)
     precision = float((dp <= st.near_surface_mm * 1e-3).mean())
     t_surf = time.perf_counter()
@@ -286,6 +348,7 @@ def evaluate_coarse_details(coarse_dir: str | Path, surface_dir: str | Path, sce
     metrics = dict(zip(COLUMNS, (subject, hiou, biou, chamfer, cov, tight, orient, gabor, recall, precision)))
     details = {**ch, "iou_views": [scene.names[i] for i in hold], "iou_views_source": hold_note,
                "gt_points": int(len(Ps)), "gt_points_visible": int(vis.sum()), "gt_points_near_S": int(near.sum()),
+               "surface_recall_depthmap": recall_depthmap, "gt_points_visible_depthmap": int(vis_depth.sum()),
                "surface_samples": int(len(s_points)), "orientation_field": hair_grid.orientation is not None,
                "gabor_maps": str(orientation_dir) if orientation_dir else None,
                "settings": {k: getattr(st, k) for k in st.__dataclass_fields__},

@@ -4,16 +4,6 @@
 # the masks the final meshes render in every view (first hit of each camera ray), with their IoU
 # against the input masks (and the truth on synthetic subjects); Stage II reads them with
 # subjects[<id>].fine.mask_source: refined. Off with subjects[<id>].coarse.write_refined_masks: false.
-def coarse_config(wildcards):
-    """The resolved Stage I config of a subject as a plain dict (the profile's CoarseConfig, the
-    global device, camera refinement on for video subjects (SfM poses), then the overrides of
-    config key subjects[<id>].coarse)."""
-    sid = wildcards.subject
-    overrides = {"device": config["device"], "refine_cameras": SUBJECTS[sid]["kind"] == "video",
-                 **dict(SUBJECTS[sid].get("coarse") or {})}
-    return stage_params("coarse", overrides, f"subjects[{sid}].coarse")
-
-
 rule coarse:
     input:
         scene="results/{subject}/scene",

@@ -257,3 +257,66 @@ EVAL_SUBJECTS = [sid for sid in SUBJECT_IDS if has_ground_truth(sid)]
 TABLE_OUTPUTS = (
     expand("results/tables/strands.{ext}", ext=["csv", "md", "tex"]) if EVAL_SUBJECTS and EVAL_METHODS else []
 )
+
+
+# ---------------------------------------------------------------- stage helpers
+# Functions of the stage rule files, kept here so that each rule file holds rules only (snakemake --lint).
+# They are called when a later rule file is parsed or a job is planned, so the globals they read
+# (FINE_METHODS from fine.smk, TABLE_OUTPUTS from evaluate.smk, REPORT_DIR, H3DS_OUTPUTS from report.smk)
+# exist by then.
+
+
+def coarse_config(wildcards):
+    """The resolved Stage I config of a subject as a plain dict (the profile's CoarseConfig, the
+    global device, camera refinement on for video subjects (SfM poses), then the overrides of
+    config key subjects[<id>].coarse)."""
+    sid = wildcards.subject
+    overrides = {"device": config["device"], "refine_cameras": SUBJECTS[sid]["kind"] == "video",
+                 **dict(SUBJECTS[sid].get("coarse") or {})}
+    return stage_params("coarse", overrides, f"subjects[{sid}].coarse")
+
+
+def fine_overrides(wildcards):
+    """Config key subjects[<id>].fine: FineConfig overrides for this subject (sizes from the profile);
+    mask_source: refined makes the render loss read coarse/masks_refined/hair/ instead of masks/hair/."""
+    return dict(SUBJECTS[wildcards.subject].get("fine") or {})
+
+
+def has_rule(name):
+    """Whether a rule of this name is defined (by a rule file included before this one)."""
+    return any(r.name == name for r in workflow.rules)
+
+
+def runtime_inputs(wildcards):
+    """The metric tables, the last jobs of a run, so the runtime table is written after the jobs it times
+    (the strand table gathers every evaluated method once the stages' methods join EVAL_METHODS)."""
+    return list(TABLE_OUTPUTS) + list(H3DS_OUTPUTS)
+
+
+def report_items(subjects=None, prior=True):
+    """The report's items for these subjects (default all): figures of every stage that has a rule."""
+    subjects = SUBJECT_IDS if subjects is None else list(subjects)
+    items = []
+    for sid in subjects:
+        items.append(f"{REPORT_DIR}/{sid}/views.png")
+        if has_rule("masks"):
+            items.append(f"{REPORT_DIR}/{sid}/masks.png")
+        if has_rule("orientation"):
+            items.append(f"{REPORT_DIR}/{sid}/orientation.png")
+        if has_rule("coarse"):
+            items.append(f"{REPORT_DIR}/{sid}/coarse.png")
+        methods = list(EVAL_METHODS) if sid in EVAL_SUBJECTS else []
+        if has_rule("fine"):  # the full method; the ablation's variants are in its table
+            methods += [m for m in REPORT_FINE_METHODS if m not in methods]
+            items += [f"{REPORT_DIR}/{sid}/curves_{m}.png" for m in REPORT_FINE_METHODS]
+        items += [f"{REPORT_DIR}/{sid}/strands_{m}.png" for m in methods]
+    if prior and has_rule("diffusion_prior"):
+        items.append(f"{REPORT_DIR}/prior_curves.png")
+    tables = ["strands"] if TABLE_OUTPUTS else []
+    tables += ["coarse"] if has_rule("coarse_table") and COARSE_EVAL_SUBJECTS else []
+    # the ablation's table only when the run evaluates every Stage II method (the `ablation` target)
+    tables += ["ablation"] if has_rule("ablation") and set(FINE_METHODS) <= set(EVAL_METHODS) else []
+    tables += ["h3ds"] if H3DS_OUTPUTS else []
+    items += [f"{REPORT_DIR}/tables/{t}.html" for t in tables]
+    items += [f"{REPORT_DIR}/fscore_{t}.png" for t in tables if t in ("strands", "ablation")]
+    return items

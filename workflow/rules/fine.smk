@@ -2,12 +2,6 @@
 from hairlib.fine.config import ALL_METHODS as FINE_METHODS
 
 
-def fine_overrides(wildcards):
-    """Config key subjects[<id>].fine: FineConfig overrides for this subject (sizes from the profile);
-    mask_source: refined makes the render loss read coarse/masks_refined/hair/ instead of masks/hair/."""
-    return dict(SUBJECTS[wildcards.subject].get("fine") or {})
-
-
 rule fine:
     input:
         scene="results/{subject}/scene",

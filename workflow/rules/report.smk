@@ -10,11 +10,6 @@
 REPORT_DIR = "results/report"
 
 
-def has_rule(name):
-    """Whether a rule of this name is defined (by a rule file included before this one)."""
-    return any(r.name == name for r in workflow.rules)
-
-
 H3DS_SUBJECTS = [sid for sid in ids_of_kind("h3ds")] if has_rule("coarse") else []
 
 
@@ -250,12 +245,6 @@ rule report_table:
         "../scripts/report_figure.py"
 
 
-def runtime_inputs(wildcards):
-    """The metric tables, the last jobs of a run, so the runtime table is written after the jobs it times
-    (the strand table gathers every evaluated method once the stages' methods join EVAL_METHODS)."""
-    return list(TABLE_OUTPUTS) + list(H3DS_OUTPUTS)
-
-
 rule runtime_table:
     input:
         after=runtime_inputs,
@@ -311,35 +300,6 @@ rule export_strands:
 
 EXPORT_OUTPUTS = (expand("results/{subject}/export/{method}", subject=SUBJECT_IDS, method=REPORT_FINE_METHODS)
                   if has_rule("coarse") else [])
-
-
-def report_items(subjects=None, prior=True):
-    """The report's items for these subjects (default all): figures of every stage that has a rule."""
-    subjects = SUBJECT_IDS if subjects is None else list(subjects)
-    items = []
-    for sid in subjects:
-        items.append(f"{REPORT_DIR}/{sid}/views.png")
-        if has_rule("masks"):
-            items.append(f"{REPORT_DIR}/{sid}/masks.png")
-        if has_rule("orientation"):
-            items.append(f"{REPORT_DIR}/{sid}/orientation.png")
-        if has_rule("coarse"):
-            items.append(f"{REPORT_DIR}/{sid}/coarse.png")
-        methods = list(EVAL_METHODS) if sid in EVAL_SUBJECTS else []
-        if has_rule("fine"):  # the full method; the ablation's variants are in its table
-            methods += [m for m in REPORT_FINE_METHODS if m not in methods]
-            items += [f"{REPORT_DIR}/{sid}/curves_{m}.png" for m in REPORT_FINE_METHODS]
-        items += [f"{REPORT_DIR}/{sid}/strands_{m}.png" for m in methods]
-    if prior and has_rule("diffusion_prior"):
-        items.append(f"{REPORT_DIR}/prior_curves.png")
-    tables = ["strands"] if TABLE_OUTPUTS else []
-    tables += ["coarse"] if has_rule("coarse_table") and COARSE_EVAL_SUBJECTS else []
-    # the ablation's table only when the run evaluates every Stage II method (the `ablation` target)
-    tables += ["ablation"] if has_rule("ablation") and set(FINE_METHODS) <= set(EVAL_METHODS) else []
-    tables += ["h3ds"] if H3DS_OUTPUTS else []
-    items += [f"{REPORT_DIR}/tables/{t}.html" for t in tables]
-    items += [f"{REPORT_DIR}/fscore_{t}.png" for t in tables if t in ("strands", "ablation")]
-    return items
 
 
 REPORT_ITEMS = report_items()

@@ -92,6 +92,13 @@ def test_view_counts_and_keep_rule():
     assert len(kept.faces) > 0 and (np.abs(kept.vertices[:, 1]) < 0.1).all()
     kept0, _ = keep_visible(hair, bust, cams, min_views=2, eps=1e-3)
     assert len(kept0.faces) == 0  # "more than two views": nothing
+    # 'any': also the faces with one or two kept corners (the rim of the kept region), a superset
+    kept_any, _ = keep_visible(hair, bust, cams, min_views=1, eps=1e-3, keep_faces="any")
+    seen = counts > 1
+    f = np.asarray(hair.faces)
+    assert len(kept_any.faces) == int(seen[f].any(1).sum()) > len(kept.faces) == int(seen[f].all(1).sum())
+    with pytest.raises(ValueError, match="surface.keep_faces"):
+        keep_visible(hair, bust, cams, min_views=1, eps=1e-3, keep_faces="some")
 
 
 def test_top_cameras_look_down_and_hold_the_sphere():
@@ -141,6 +148,17 @@ def test_cluster_and_small_components():
     speck = trimesh.Trimesh([[1, 1, 1], [1.01, 1, 1], [1, 1.01, 1]], [[0, 1, 2]])
     both = trimesh.util.concatenate([a, speck])
     assert len(drop_small_components(both, 5).faces) == len(a.faces)
+    # two fans of 8 faces joined only along one edge held by a third face too (non-manifold, as
+    # clustering leaves them) and at a vertex: one piece of 18 faces, kept whole with min_faces 10 (trimesh's
+    # face_adjacency, two faces per edge only, splits it into pieces of 8, 8, 1 and 1)
+    ring = [[np.cos(t), np.sin(t), 0.0] for t in np.linspace(0, np.pi, 9)]
+    v = np.array([[0.0, 0, 0]] + ring + [[0.0, 0, 1.0]] + [[np.cos(t), np.sin(t), 2.0] for t in np.linspace(0, np.pi, 9)]
+                 + [[0.0, 0, 2.0], [0.0, 0.0, -1.0]])
+    fan1 = [[0, i, i + 1] for i in range(1, 9)]
+    fan2 = [[19, 10 + i, 11 + i] for i in range(0, 8)] + [[0, 1, 10]]  # face [0, 1, 10] links the fans
+    extra = [[0, 1, 20]]  # a third face on edge (0, 1)
+    nm = trimesh.Trimesh(v, fan1 + fan2 + extra, process=False)
+    assert len(drop_small_components(nm, 10).faces) == len(nm.faces)
     c = cluster_vertices(a, 0.5)  # a cell larger than the sphere: everything collapses
     assert len(c.faces) == 0
 
@@ -174,6 +192,10 @@ def test_config_profiles_and_validation():
     from hairlib.profiles import stage_config
 
     assert PROFILES["paper"].min_views == 2 and PROFILES["paper"].top_cameras == 3
+    assert PROFILES["paper"].remesh == "cluster" and PROFILES["paper"].keep_faces == "all"
+    assert PROFILES["preview"].min_views == 0 and PROFILES["preview"].keep_faces == "any"
+    with pytest.raises(ValueError, match="surface.keep_faces"):
+        SurfaceConfig(keep_faces="some").validate()
     assert PROFILES["paper"].scalp_distance == 0.07
     cfg = stage_config("surface", "test", {"num_points": 123})
     assert cfg.num_points == 123
@@ -217,7 +239,13 @@ def test_extract_surface_end_to_end(tmp_path):
         assert (out / name).is_file(), name
     m = json.loads((out / "metrics.json").read_text())
     assert m["top_views"] == 3 and m["training_views"] == 8
-    assert abs(m["surface_vertices"] - cfg.target_vertices) <= cfg.target_tolerance * cfg.target_vertices + 1
+    assert cfg.remesh == "none" and m["surface_vertices"] <= m["kept_vertices"]  # the kept faces themselves
+    from dataclasses import replace
+
+    cl = replace(cfg, remesh="cluster")
+    mc = json.loads((visible_surface(coarse, tmp_path / "scene", head, tmp_path / "surface_cl", cl)
+                     / "metrics.json").read_text())
+    assert abs(mc["surface_vertices"] - cl.target_vertices) <= cl.target_tolerance * cl.target_vertices + 1
     with np.load(out / "points.npz") as z:
         p, nr = z["points"], z["normals"]
     assert p.shape == (cfg.num_points, 3) and p.dtype == np.float32

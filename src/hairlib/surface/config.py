@@ -18,8 +18,16 @@ class SurfaceConfig:
 
     level: float = 0.0
     """iso-level of both SDFs for marching cubes, metres (0: the zero level set)."""
-    min_views: int = 2
-    """a hair vertex is kept when it is seen in MORE than this many views (the official code: 2)."""
+    min_views: int = 0
+    """a hair vertex is kept when it is seen in MORE than this many views: 0 is the paper's text ("visible
+    from at least one view"), the official code uses 2 (profile ``paper``). With 16 training + 3 top
+    views, > 2 drops visible surface seen from few directions (crevices, the nape, the sides): surface
+    recall of the GT oracle 0.86 against 0.92 (2 mm tubes, benchmarks/reports/surface_visibility.md)."""
+    keep_faces: Literal["all", "any"] = "any"
+    """which hair faces make S: 'any': those with at least one kept vertex (a face is visible when
+    some part of it is, the paper's "hair faces that are visible from at least one view"); 'all':
+    those whose three vertices are kept (one hidden vertex in a crevice of the marching-cubes
+    surface then opens a hole of its whole one-ring)."""
     top_cameras: int = 3
     """extra cameras looking down on the head (the official code adds three for H3DS); 0: none."""
     top_elevations_deg: tuple[float, ...] = (80.0, 90.0, 100.0)
@@ -29,12 +37,20 @@ class SurfaceConfig:
     """distance of the top cameras from the bounding-sphere centre, unit frame (the official code: 2)."""
     top_image_size: int = 512
     """image size of the top cameras, pixels (only the frustum test depends on it)."""
-    occlusion_eps: float = 0.5
+    occlusion_eps: float = 1.0
     """a vertex counts as seen when nothing hits its camera ray more than this many voxels of the
-    hair grid before it (absorbs the ray caster's float32 round-off on the vertex's own faces)."""
-    remesh: Literal["cluster", "none"] = "cluster"
+    hair grid before it. Beyond the ray caster's float32 round-off on the vertex's own faces (the
+    official-code profile ``paper``: 0.5), one voxel is the resolution of the marching-cubes surface:
+    a hit within it lies on the vertex's own neighbourhood, e.g. the next bump of a rough
+    union-of-strands surface, and not on a layer in front (measured: +0.5 % recall, -0.03 % of S's
+    samples off the first layer; 2 voxels: +1.3 %, -0.3 %)."""
+    remesh: Literal["cluster", "none"] = "none"
     """'cluster': isotropic vertex clustering of the kept faces to ``target_vertices`` (module
-    hairlib.surface.remesh); 'none': keep the marching-cubes faces as they are."""
+    hairlib.surface.remesh; the official pipeline remeshes by hand, profile ``paper``); 'none': keep
+    the marching-cubes faces as they are. Stage II reads only S's samples (``points.npz``), which are
+    area-uniform either way; clustering collapses features thinner than its cell (single strands,
+    lock tips) and merges close sheets: -4 % surface recall on the GT oracle at 10k vertices, -2 %
+    at 40k (benchmarks/reports/surface_visibility.md)."""
     target_vertices: int = 10_000
     """vertices of the remeshed S (the official pipeline's manual MeshLab remesh: about 10k)."""
     target_tolerance: float = 0.05
@@ -55,6 +71,10 @@ class SurfaceConfig:
         def bad(key: str, why: str) -> None:
             raise ValueError(f"config key 'surface.{key}': {why}")
 
+        if self.keep_faces not in ("all", "any"):
+            bad("keep_faces", f"'all' or 'any', got {self.keep_faces!r}")
+        if self.remesh not in ("cluster", "none"):
+            bad("remesh", f"'cluster' or 'none', got {self.remesh!r}")
         if self.min_views < 0:
             bad("min_views", f"must be >= 0, got {self.min_views}")
         if self.top_cameras < 0 or self.top_cameras > len(self.top_elevations_deg):
@@ -84,8 +104,9 @@ PREVIEW = SurfaceConfig()
 TEST = replace(PREVIEW, target_vertices=1500, num_points=5000, top_image_size=128, min_component_faces=4)
 # The official pipeline (extract_visible_surface.py, cut_scalp.py, the Stage II config): > 2 views,
 # 3 top cameras at distance 2 (H3DS), a manual remesh to about 10k vertices, 60k Chamfer points,
-# the scalp cut at 0.07.
-PAPER = replace(PREVIEW, top_image_size=2160)
+# the scalp cut at 0.07. The preview / test choices of min_views, keep_faces, occlusion_eps and
+# remesh were measured against these (benchmarks/reports/surface_visibility.md).
+PAPER = replace(PREVIEW, top_image_size=2160, min_views=2, keep_faces="all", occlusion_eps=0.5, remesh="cluster")
 
 PROFILES = {"test": TEST, "preview": PREVIEW, "paper": PAPER}
 for _c in PROFILES.values():

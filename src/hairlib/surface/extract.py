@@ -3,8 +3,11 @@
 1. marching cubes on f_hair and f_bust (:mod:`hairlib.surface.isosurface`);
 2. visibility of every hair vertex from every training camera plus the extra top cameras,
    through the joined hair + bust mesh (:mod:`hairlib.surface.visibility`); hair vertices seen
-   in more than ``min_views`` views are kept, and the hair faces whose three vertices are kept;
-3. automatic isotropic remesh to ``target_vertices`` (:mod:`hairlib.surface.remesh`);
+   in more than ``min_views`` views are kept, and the hair faces with at least one kept vertex
+   (``keep_faces`` 'any': the paper's "hair faces that are visible from at least one view") or
+   with all three (``'all'``);
+3. optionally (``remesh`` 'cluster') an automatic isotropic remesh to ``target_vertices``
+   (:mod:`hairlib.surface.remesh`);
 4. ``num_points`` area-uniform samples with normals for Stage II's Chamfer loss;
 5. the scalp cut at ``scalp_distance`` (:mod:`hairlib.surface.scalp`).
 
@@ -62,17 +65,21 @@ def head_axes(head_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def keep_visible(hair: trimesh.Trimesh, bust: trimesh.Trimesh, cameras: list[Camera], min_views: int,
-                 eps: float) -> tuple[trimesh.Trimesh, np.ndarray]:
-    """The hair faces whose three vertices are seen in more than ``min_views`` of ``cameras``.
+                 eps: float, keep_faces: str = "all") -> tuple[trimesh.Trimesh, np.ndarray]:
+    """The hair faces whose vertices are seen in more than ``min_views`` of ``cameras``: all three
+    (``keep_faces`` 'all') or at least one (``'any'``: the face is seen somewhere).
 
     Returns:
         the kept sub-mesh (unreferenced vertices removed) and the (V_hair,) view counts.
     """
+    if keep_faces not in ("all", "any"):
+        raise ValueError(f"config key 'surface.keep_faces': 'all' or 'any', got {keep_faces!r}")
     joined, _ = join_meshes(hair, bust)
     counts = view_counts(np.asarray(hair.vertices), joined, cameras, eps)
     keep_v = counts > min_views
     faces = np.asarray(hair.faces)
-    kept = trimesh.Trimesh(np.asarray(hair.vertices), faces[keep_v[faces].all(1)], process=False)
+    fk = keep_v[faces].all(1) if keep_faces == "all" else keep_v[faces].any(1)
+    kept = trimesh.Trimesh(np.asarray(hair.vertices), faces[fk], process=False)
     kept.remove_unreferenced_vertices()
     return kept, counts
 
@@ -85,7 +92,7 @@ def visible_surface(hair: trimesh.Trimesh, bust: trimesh.Trimesh, cameras: list[
         ValueError: no hair face is seen in more than ``cfg.min_views`` views.
     """
     t0 = time.perf_counter()
-    kept, counts = keep_visible(hair, bust, cameras, cfg.min_views, eps)
+    kept, counts = keep_visible(hair, bust, cameras, cfg.min_views, eps, cfg.keep_faces)
     t1 = time.perf_counter()
     if len(kept.faces) == 0:
         raise ValueError(f"surface: no hair face is seen in more than {cfg.min_views} of {len(cameras)} views "

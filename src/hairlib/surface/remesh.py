@@ -51,10 +51,23 @@ def cluster_vertices(mesh: trimesh.Trimesh, cell: float) -> trimesh.Trimesh:
 
 
 def drop_small_components(mesh: trimesh.Trimesh, min_faces: int) -> trimesh.Trimesh:
-    """The mesh without connected pieces (by shared edges) of fewer than ``min_faces`` faces."""
+    """The mesh without connected pieces of fewer than ``min_faces`` faces.
+
+    Pieces are connected through shared VERTICES, not trimesh's ``face_adjacency``: that holds only
+    edges with exactly two faces, so on the non-manifold output of :func:`cluster_vertices` (edges of
+    3+ faces where a thin lock collapsed) it split whole regions into "small pieces" and dropped
+    them (measured in benchmarks/reports/surface_visibility.md)."""
     if min_faces <= 1 or len(mesh.faces) == 0:
         return mesh
-    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(mesh.faces, np.int64)
+    nv = len(mesh.vertices)
+    a, b = np.concatenate([f[:, 0], f[:, 1]]), np.concatenate([f[:, 1], f[:, 2]])
+    graph = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(nv, nv))
+    _, vlabel = connected_components(graph, directed=False)
+    labels = vlabel[f[:, 0]]
     size = np.bincount(labels)
     keep = size[labels] >= min_faces
     out = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)[keep], process=False)

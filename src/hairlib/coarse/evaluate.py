@@ -68,11 +68,13 @@ class EvalSettings:
     coverage_mm: float = 2.0
     tightness_mm: float = 10.0
     near_surface_mm: float = 5.0
-    visible_tol: float = 0.002
+    visible_tol: float = 0.001
     """first-layer visibility (module docstring): a GT strand point is visible in a view when its camera z
     is within this of the view's z-buffer (min of the strand points' z and the GT depth map), metres;
-    twice ``point_spacing``, so the points of the front strand itself that share a pixel with a
-    nearer point of it (a strand inclined to the ray) still count."""
+    one ``point_spacing`` (the next point along the front strand). Larger tolerances let deeper points
+    seen through the pixels no strand point falls in (where the deep mean-z depth map rules) count:
+    on the synth1 oracle (2 mm tubes) the ceiling -- recall of the whole marching-cubes hair mesh --
+    falls from 0.94 at 1 mm to 0.88 at 2 mm (benchmarks/reports/surface_visibility.md)."""
     depth_tol: float = 0.004
     """the old visibility of ``surface_recall_depthmap`` (details only): within this of the GT depth map, metres."""
     max_gt_points: int = 200_000

@@ -242,9 +242,9 @@ def test_bad_inputs():
         orientation_map(np.full((8, 8), np.nan, np.float32))
     with pytest.raises(ValueError, match="mask shape"):
         orientation_map(np.zeros((8, 8), np.float32), mask=np.ones((8, 9)))
-    with pytest.raises(ValueError, match="OrientationConfig.kernel_size"):
+    with pytest.raises(ValueError, match="orientation.kernel_size"):
         orientation_map(np.zeros((8, 8), np.float32), OrientationConfig(kernel_size=16))
-    with pytest.raises(ValueError, match="OrientationConfig.method"):
+    with pytest.raises(ValueError, match="orientation.method"):
         OrientationConfig(method="gpu").validate()  # type: ignore[arg-type]
 
 

@@ -73,44 +73,41 @@ _VIEW = re.compile(r"^(\d{3})\.png$")
 
 @dataclass(frozen=True)
 class OrientationConfig:
-    """Gabor filter bank and post-processing settings (defaults: the paper's values).
-
-    Attributes:
-        num_angles: A, bins b = i pi / A, i = 0..A-1.
-        sigma_x: Gaussian std across the stripes (along the carrier), pixels.
-        sigma_y: Gaussian std along the stripes (the hair direction), pixels.
-        frequency: carrier frequency omega, cycles per pixel (wavelength 1 / omega px).
-        phase: carrier phase offset psi, radians.
-        kernel_size: odd side of every kernel; 17 = 2 ceil(3 max(sigma)) + 1 holds the whole
-            3-sigma box skimage's gabor_kernel uses for the official bank (its boxes vary with
-            the angle, up to 17 x 17; one square support treats every angle alike).
-        dog: apply the difference of Gaussians before filtering (official: yes).
-        dog_sigmas: (fine, coarse) DoG sigmas, pixels.
-        confidence_cap: confidence = min(1 / Var^2, cap). A clean noiseless grating at the
-            bank's frequency gives Var ~ 0.09 rad^2 (1 / Var^2 ~ 115), finer gratings up to
-            ~650, noise ~2.5; the cap only guards against degenerate Var -> 0 (the official
-            loader has no cap, and its float16 Var = 0 gave inf).
-        min_response: pixels whose sum_o |G_o * I| is below this (grey units) carry no
-            signal: angle 0, Var = pi^2 / 12 (a flat response), confidence 0.
-        method: "fft" (default) or "direct" (per-kernel cv2.filter2D, slower, for checks).
-    """
+    """Gabor filter bank and post-processing settings (defaults: the paper's values); config key
+    ``orientation`` (profiles in :mod:`hairlib.preprocess.orientation_config`)."""
 
     num_angles: int = 180
+    """A, bins b = i pi / A, i = 0..A-1."""
     sigma_x: float = 1.8
+    """Gaussian std across the stripes (along the carrier), pixels."""
     sigma_y: float = 2.4
+    """Gaussian std along the stripes (the hair direction), pixels."""
     frequency: float = 0.23
+    """carrier frequency omega, cycles per pixel (wavelength 1 / omega px)."""
     phase: float = 0.0
+    """carrier phase offset psi, radians."""
     kernel_size: int = 17
+    """odd side of every kernel; 17 = 2 ceil(3 max(sigma)) + 1 holds the whole 3-sigma box
+    skimage's gabor_kernel uses for the official bank (its boxes vary with the angle, up to
+    17 x 17; one square support treats every angle alike)."""
     dog: bool = True
+    """apply the difference of Gaussians before filtering (official: yes)."""
     dog_sigmas: tuple[float, float] = (0.4, 10.0)
+    """(fine, coarse) DoG sigmas, pixels."""
     confidence_cap: float = 1.0e4
+    """confidence = min(1 / Var^2, cap). A clean noiseless grating at the bank's frequency gives
+    Var ~ 0.09 rad^2 (1 / Var^2 ~ 115), finer gratings up to ~650, noise ~2.5; the cap only guards
+    against degenerate Var -> 0 (the official loader has no cap, and its float16 Var = 0 gave inf)."""
     min_response: float = 1.0e-6
+    """pixels whose sum_o |G_o * I| is below this (grey units) carry no signal: angle 0,
+    Var = pi^2 / 12 (a flat response), confidence 0."""
     method: Literal["fft", "direct"] = "fft"
+    """"fft" (default) or "direct" (per-kernel cv2.filter2D, slower, for checks)."""
 
     def validate(self) -> None:
-        """Raise ValueError naming the offending field."""
+        """Raise ValueError naming the config key of the offending field (``orientation.<field>``)."""
         def bad(key: str, msg: str) -> ValueError:
-            return ValueError(f"OrientationConfig.{key}: {msg}, got {getattr(self, key)!r}")
+            return ValueError(f"config key 'orientation.{key}': {msg}, got {getattr(self, key)!r}")
         if int(self.num_angles) != self.num_angles or not 2 <= self.num_angles <= 255:
             raise bad("num_angles", "must be an integer in [2, 255]")
         for key in ("sigma_x", "sigma_y", "frequency", "confidence_cap"):

@@ -9,10 +9,11 @@
 Stage I is replaced by ``hairlib.coarse.oracle`` (f_hair = distance to the GT strands minus 4 mm,
 f_bust = signed distance to the GT bust; preview profile, 128 samples on the long side), so the
 figures isolate the surface rule: marching cubes, per-vertex visibility from the 16 training views
-plus 3 top cameras, the > 2 views rule, the remesh to 10k vertices, 60k samples and the scalp cut
-(``hairlib.surface``, preview profile). Then every figure of ``hairlib.coarse.evaluate`` is computed
-on the result, surface recall (share of the GT strand points visible in some view within 5 mm of S)
-and precision (share of S's samples within 5 mm of a GT strand point) among them; the orientation
+plus 3 top cameras, the keep rule (``min_views``, ``keep_faces``, ``occlusion_eps``), the optional
+remesh, 60k samples and the scalp cut (``hairlib.surface``, the ``--profile``'s values; the variants
+are compared in benchmarks/bench_surface_variants.py). Then every figure of ``hairlib.coarse.evaluate``
+is computed on the result, surface recall (share of the first-layer-visible GT strand points within
+5 mm of S) and precision (share of S's samples within 5 mm of a GT strand point) among them; the orientation
 figures use the oracle's beta and Gabor maps computed here (``hairlib.preprocess.orientation``,
 masked by the scene's GT hair masks). Held-out views for the IoU: none (the oracle trains on no
 view), so the IoU is over all views. Wall and CPU seconds per step; the machine is shared.
@@ -82,6 +83,11 @@ def main(argv: list[str] | None = None) -> dict:
         shifted = work / f"coarse_r{args.strand_radius_mm:g}mm"
         shutil.rmtree(shifted, ignore_errors=True)
         shutil.copytree(coarse, shifted)
+        cfg_file = shifted / "config.json"  # the copy's config names the radius it now has
+        if cfg_file.is_file():
+            c = json.loads(cfg_file.read_text())
+            c["strand_radius"] = args.strand_radius_mm * 1e-3
+            cfg_file.write_text(json.dumps(c, indent=2) + "\n")
         g = load_grid(coarse / "hair_sdf.npz")
         sdf = g.sdf.numpy() + np.float32(ocfg.strand_radius - args.strand_radius_mm * 1e-3)
         save_grid(shifted / "hair_sdf.npz", sdf, g.bbox_min.numpy(), g.bbox_max.numpy(), g.orientation.numpy())

@@ -21,7 +21,9 @@ the rule (``hairlib.surface``) on the GT oracle's grids, one row per (oracle rad
   falls when S takes in hidden surface (inner layers), so loosening the visibility test cannot
   buy recall unseen;
 * the row ``marching cubes (all)`` is the whole hair mesh, the ceiling any selection of its faces
-  can reach.
+  can reach; it also gives the grid's ``coverage`` (``hairlib.coarse.evaluate``: share of GT strand
+  points inside f_hair or within 2 mm of its surface, on 20k of the points), what a thinner oracle
+  tube costs.
 
 Every variant is the preview profile (``hairlib.surface.config``) with the overrides named in its
 row; the pieces of the rule: ``min_views`` (a vertex is kept when seen in MORE than this many of the
@@ -67,7 +69,7 @@ def main(argv: list[str] | None = None) -> dict:
     import trimesh
     from scipy.spatial import cKDTree
 
-    from hairlib.coarse.evaluate import (EvalSettings, first_layer_zbuffers, strand_points_tangents,
+    from hairlib.coarse.evaluate import (EvalSettings, coverage, first_layer_zbuffers, strand_points_tangents,
                                          surface_recall_precision, visible_in_depth)
     from hairlib.coarse.grids import load_grid
     from hairlib.geometry.rays import bounding_sphere
@@ -85,6 +87,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--coarse", action="append", required=True, metavar="LABEL=DIR",
                     help="an oracle coarse folder (hair_sdf.npz, bust_sdf.npz) and its row label; repeatable")
     ap.add_argument("--only", default=None, help="comma-separated variant indices (default: all)")
+    ap.add_argument("--radius-mm", action="append", type=float, default=[],
+                    help="also score the oracle of this strand radius: the first --coarse folder's f_hair "
+                         "shifted by (its config.json strand_radius - R), the same distance field (so that "
+                         "folder must be an oracle as built, not one bench_surface.py shifted); rows "
+                         "'marching cubes (all)' and the new preview only; repeatable")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--md", type=Path, default=None)
     args = ap.parse_args(argv)
@@ -123,16 +130,33 @@ def main(argv: list[str] | None = None) -> dict:
         return {"recall": r, "recall_2tol": r2, "recall_depthmap": rd, "precision": p, "precision_visible": float((dv <= tol).mean()),
                 "S_vertices": int(len(S.vertices)), "S_area_m2": float(S.area)}
 
+    jobs = []
     for spec in args.coarse:
         label, _, d = spec.partition("=")
         if not d:
             raise ValueError(f"--coarse {spec!r}: expected LABEL=DIR")
-        g, b = load_grid(Path(d) / "hair_sdf.npz"), load_grid(Path(d) / "bust_sdf.npz")
+        jobs.append((label, Path(d), 0.0, only))
+    if args.radius_mm:
+        cfg_file = jobs[0][1] / "config.json"
+        r0 = json.loads(cfg_file.read_text()).get("strand_radius") if cfg_file.is_file() else None
+        if r0 is None:
+            raise ValueError(f"{cfg_file}: no 'strand_radius' (an oracle coarse folder is needed for --radius-mm)")
+        new_preview = [i for i, (n, _) in enumerate(VARIANTS) if n.startswith("new preview")]
+        jobs += [(f"r{r:g}mm (shifted)", jobs[0][1], float(r0) - r * 1e-3, set(new_preview)) for r in args.radius_mm]
+    for label, d, shift, only in jobs:
+        g, b = load_grid(d / "hair_sdf.npz"), load_grid(d / "bust_sdf.npz")
+        if shift:
+            import torch
+
+            from hairlib.coarse.grids import SDFGrid
+
+            g = SDFGrid(g.sdf + torch.tensor(shift, dtype=g.sdf.dtype), g.bbox_min, g.bbox_max, g.orientation)
         hair, bust = sdf_mesh(g, base.level, "hair"), sdf_mesh(b, base.level, "bust")
         vox = voxel_size(g)
         t = time.perf_counter()
         pts, _ = sample_points(hair, base.num_points, base.seed)
-        row = {"oracle": label, "variant": "marching cubes (all)", **score(hair, pts),
+        cov = coverage(g, hair, Ps[:20_000], st.coverage_mm * 1e-3)
+        row = {"oracle": label, "variant": "marching cubes (all)", **score(hair, pts), "coverage": cov,
                "wall_s": round(time.perf_counter() - t, 1)}
         res["rows"].append(row)
         print(json.dumps(row), flush=True)
@@ -150,10 +174,10 @@ def main(argv: list[str] | None = None) -> dict:
     res["machine"] = machine_info()
     if args.md is not None:
         cols = ("oracle", "variant", "recall", "recall_2tol", "recall_depthmap", "precision", "precision_visible", "S_vertices",
-                "S_area_m2")
+                "S_area_m2", "coverage")
         lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
         for r in res["rows"]:
-            lines.append("| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) else str(r[c]) for c in cols)
+            lines.append("| " + " | ".join(f"{r[c]:.3f}" if isinstance(r.get(c), float) else str(r.get(c, "")) for c in cols)
                          + " |")
         table = "\n".join(lines)
         res["table_md"] = table

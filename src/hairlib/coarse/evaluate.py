@@ -31,10 +31,10 @@ oracle -- is scored by the same code. World frame, metres (metric scenes only); 
   hits over the pixel footprint, and our subjects carry ~10k thick strands, far sparser than real hair,
   so some of a pixel's samples pass between the outer strands and hit deeper ones: the mean sits behind
   the outer layer, and with a few-mm tolerance points up to about a centimetre inside the hair volume
-  counted as "visible" although no surface can show them (on the synth1 oracle, 2 mm tubes: their
-  distance to the whole marching-cubes hair mesh has a median of several mm, against 2.2 mm for the
-  first layer). The depth-map figure is still reported, as ``surface_recall_depthmap`` in the details
-  (tolerance ``depth_tol``).
+  counted as "visible" although no surface can show them (on the synth1 oracle, 2 mm tubes, the WHOLE
+  marching-cubes hair mesh is within 5 mm of only 69 % of them, against 94 % of the first-layer ones:
+  benchmarks/reports/surface_visibility.md). The depth-map figure is still reported, as
+  ``surface_recall_depthmap`` in the details (tolerance ``depth_tol``).
 """
 
 from __future__ import annotations

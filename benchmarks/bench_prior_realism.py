@@ -53,24 +53,7 @@ def sample_codes(D, n: int, c: int, *, steps: int, churn: float, temp: float, se
     from hairlib.prior.sampler import edm_sampler
 
     gen = torch.Generator().manual_seed(int(seed))
-    if temp == 1.0:
-        z = edm_sampler(D, (n, c, 32, 32), num_steps=steps, S_churn=churn, generator=gen)
-    else:  # the first noise draw scaled by temp: run the sampler on D(x / temp) ... equivalently scale x_T
-        from hairlib.prior.sampler import sigma_steps
-        from hairlib.prior.edm import randn
-
-        t = sigma_steps(steps)
-        x = randn((n, c, 32, 32), gen, "cpu", torch.float64) * t[0] * temp
-        bsz = n
-        for i in range(steps):
-            t_cur, t_next = t[i], t[i + 1]
-            d = (x - D(x.float(), t_cur.float().expand(bsz)).double()) / t_cur
-            x_next = x + (t_next - t_cur) * d
-            if i < steps - 1:
-                d2 = (x_next - D(x_next.float(), t_next.float().expand(bsz)).double()) / t_next
-                x_next = x + (t_next - t_cur) * (0.5 * d + 0.5 * d2)
-            x = x_next
-        z = x.float()
+    z = edm_sampler(D, (n, c, 32, 32), num_steps=steps, S_churn=churn, generator=gen, noise_scale=temp)
     return z * float(getattr(D, "latent_scale", 1.0))
 
 
@@ -129,6 +112,9 @@ def main() -> int:
     lat = torch.as_tensor(np.stack([np.asarray(ds.texture(t), np.float32) for t in train_ids[:64]]))
     on = lat.permute(1, 0, 2, 3)[:, :, torch.as_tensor(ds.mask)].reshape(lat.shape[1], -1)
     s = float(getattr(model, "latent_scale", 1.0))
+    from hairlib.prior.textures import scalp_grid_full
+
+    m = torch.as_tensor(scalp_grid_full(head, None, 256).mask[4::8, 4::8])  # on-scalp texels of a Z_LR at offset (4, 4)
     rows = []
     for spec in a.settings:
         kv = dict(p.split("=") for p in spec.split(","))
@@ -147,9 +133,6 @@ def main() -> int:
               for k in range(a.samples)]
         wall = time.perf_counter() - t0
         st = stats_of(hs, head, collider)
-        from hairlib.prior.textures import scalp_grid_full
-
-        m = torch.as_tensor(scalp_grid_full(head, None, 256).mask[4::8, 4::8])
         norm = float(z.norm(dim=1)[:, m].mean())
         row = {"setting": spec, "steps": steps, "churn": churn, "clip": clip, "temp": temp, **st,
                "code_norm_mean": norm, "length_ratio": st["length_mean_m"] / ref["length_mean_m"],

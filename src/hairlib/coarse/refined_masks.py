@@ -72,9 +72,11 @@ def render_masks(joined, n_hair_faces: int, camera, stride: int = 1) -> dict[str
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float | None:
-    """IoU of two bool masks (None when both are empty, JSON-safe)."""
-    union = int(np.logical_or(a, b).sum())
-    return float(np.logical_and(a, b).sum() / union) if union else None
+    """IoU of two bool masks (:func:`hairlib.coarse.export.mask_iou`), None when both are empty (JSON-safe)."""
+    from hairlib.coarse.export import mask_iou
+
+    v = mask_iou(a, b)
+    return None if np.isnan(v) else v
 
 
 def _read_bool(path: Path, shape: tuple[int, int]) -> np.ndarray:

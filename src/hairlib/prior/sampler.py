@@ -38,17 +38,18 @@ def sigma_steps(num_steps: int = 18, sigma_min: float = 0.002, sigma_max: float 
 def edm_sampler(D: Denoiser, shape: tuple[int, ...], *, num_steps: int = 18, sigma_min: float = 0.002,
                 sigma_max: float = 80.0, rho: float = 7.0, S_churn: float = 0.0, S_min: float = 0.0,
                 S_max: float = float("inf"), S_noise: float = 1.0, generator: torch.Generator | None = None,
-                device="cpu") -> torch.Tensor:
+                device="cpu", noise_scale: float = 1.0) -> torch.Tensor:
     """Draw samples x_0 ~ p_data with the Heun sampler.
 
     Args:
         D: denoiser ``D(x (B, ...), sigma (B,)) -> (B, ...)``, e.g. an EDMPrecond.
         shape: (B, C, H, W) of the samples (Z_LR: (B, 64, 32, 32)).
+        noise_scale: the first noise draw x_0 ~ N(0, (noise_scale sigma_max)^2) (< 1: a lower-temperature draw).
     Returns:
         (B, C, H, W) float32 samples in latent units.
     """
     t = sigma_steps(num_steps, sigma_min, sigma_max, rho, device=device)
-    x = randn(shape, generator, device, torch.float64) * t[0]
+    x = randn(shape, generator, device, torch.float64) * t[0] * float(noise_scale)
     bsz = shape[0]
 
     def den(xx: torch.Tensor, s: torch.Tensor) -> torch.Tensor:

@@ -53,7 +53,8 @@ def decoder_throughput(vae, batches=(1900, 10000), steps: int = 5) -> dict:
     return out
 
 
-def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, methods: list[str], iters: int) -> dict:
+def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, methods: list[str], iters: int,
+                    overrides: dict | None = None) -> dict:
     from hairlib.coarse.grids import load_grid
     from hairlib.fine.config import PROFILES, method_config
     from hairlib.fine.decode import load_fitted_head
@@ -62,6 +63,7 @@ def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, met
     from hairlib.head import scene_to_metres
     from hairlib.io.scene import load_scene
     from hairlib.pipeline.fine import build_inputs
+    from hairlib.stage_config import override
 
     scene = load_scene(subject / "scene")
     f = scene_to_metres(subject / "head")
@@ -78,7 +80,7 @@ def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, met
         D = build_model(resolve_profile(profile), 0.5, vae.latent_dim, 1.0).eval()
     out = {}
     for m in methods:
-        cfg = method_config(PROFILES[profile], m)
+        cfg = method_config(override(PROFILES[profile], overrides or {}, "fine"), m)
         inputs, dec = build_inputs(scene, subject / "coarse", subject / "surface", subject / "masks", head, verts,
                                    f_hair, vae, cfg, f, unit, "cpu")
         model = FineModel(cfg, inputs.render_modules)
@@ -112,6 +114,7 @@ def main() -> None:
     ap.add_argument("--methods", default="geom,mask,rgb,render_ns,fine_no_prior,fine")
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--prior-samples", type=int, default=None, help="replace fine.prior_samples of the profile")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -126,7 +129,9 @@ def main() -> None:
            "diffusion": a.diffusion or "random weights, profile architecture", "decoder": decoder_throughput(vae)}
     print("decoder", rep["decoder"], flush=True)
     if a.subject:
-        rep["iteration"] = iteration_times(a.subject, vae, a.diffusion, a.profile, a.methods.split(","), a.iters)
+        ov = {} if a.prior_samples is None else {"prior_samples": a.prior_samples}
+        rep["overrides"] = ov
+        rep["iteration"] = iteration_times(a.subject, vae, a.diffusion, a.profile, a.methods.split(","), a.iters, ov)
     rep["machine"]["load_avg_1min_end"] = machine_info()["load_avg_1min"]
     rep["seconds"] = round(time.perf_counter() - t0, 1)
     write_json(a.json, rep)

@@ -64,7 +64,7 @@ def bench_profile(profile: str, steps: int, device: torch.device, max_seconds: f
         torch.cuda.synchronize()
     steps, wall, cpu = timed_calls(step, steps, max_seconds, torch.cuda.synchronize if device.type == "cuda" else None)
     return {"profile": profile, "batch": int(cfg.batch), "params": sum(p.numel() for p in model.parameters()),
-            "compile": bool(cfg.get("compile", False)), "first_step_s": warm,
+            "compile": bool(cfg.compile), "first_step_s": warm,
             "steps": steps, "it_per_s": steps / wall, "wall_s_per_it": wall / steps, "cpu_s_per_it": cpu / steps,
             "profile_steps": int(cfg.steps), "est_train_wall_s": wall / steps * int(cfg.steps)}
 

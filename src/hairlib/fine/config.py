@@ -68,18 +68,20 @@ class FineConfig:
     """fixed roots sampled once over the scalp faces (area-uniform)."""
     strands_per_iter: int = 1900
     """N strands decoded per iteration, spread evenly over the scalp faces."""
-    iterations: int = 600
-    """optimisation steps."""
+    iterations: int = 500
+    """optimisation steps (500 in preview: about 1.6 s each on the 2-core CPU, so the job stays near the
+    15-minute target; benchmarks/reports/fine_iteration_preview.md)."""
     lr: float = 1e-3
-    milestones: tuple[int, ...] = (240, 360, 480)
+    milestones: tuple[int, ...] = (200, 300, 400)
     """MultiStepLR milestones (the paper's 40k/60k/80k of 100k, scaled)."""
     gamma: float = 0.5
     chamfer_points: int = 10_000
     """K points of S per iteration for L_chm."""
     orient_threshold: float = 0.001
     """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
-    prior_samples: int = 32
-    """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation."""
+    prior_samples: int = 8
+    """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation (32 in the paper; 8 in preview, where
+    32 took 0.6 of a 2.2 s iteration)."""
     prior_start: int = 0
     """first iteration with L_prior."""
     render_start: int = 0
@@ -128,7 +130,7 @@ PROFILES = {
                        checkpoint_every=10, log_every=5),
     "preview": FineConfig(),
     "paper": FineConfig(unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
-                        milestones=(40_000, 60_000, 80_000), render_resolution=512, render_strands=1900, checkpoint_every=5000,
+                        milestones=(40_000, 60_000, 80_000), prior_samples=32, render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }
 

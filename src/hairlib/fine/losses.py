@@ -28,9 +28,16 @@ def loss_vol(strands: torch.Tensor, f_hair: SDFGrid, unit: float) -> torch.Tenso
     return torch.relu(sdf).pow(2).mean()
 
 
+#: KD-tree build options. The sliding-midpoint tree (``balanced_tree=False``) answers queries on
+#: strand points (dense along curves, empty between them) about 9x faster than the median-split
+#: default: 0.095 s against 0.87 s for 10k surface points against 188k strand points of a preview
+#: iteration (benchmarks/reports/fine_iteration_preview.md).
+_TREE = dict(balanced_tree=False, compact_nodes=False)
+
+
 def nearest_indices(queries: np.ndarray, points: np.ndarray, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Nearest of (P, 3) ``points`` to each (K, 3) query: (distances (K,), indices (K,))."""
-    d, i = cKDTree(points).query(queries, workers=workers)
+    d, i = cKDTree(points, **_TREE).query(queries, workers=workers)
     return d, i
 
 
@@ -51,10 +58,17 @@ class SurfaceIndex:
         self.points = np.asarray(points, np.float64)
         if self.points.ndim != 2 or self.points.shape[1] != 3 or len(self.points) == 0:
             raise ValueError(f"fine/losses.py: surface points must be (K, 3), K > 0, got {self.points.shape}")
-        self.tree = cKDTree(self.points)
+        self.tree = cKDTree(self.points, **_TREE)
 
-    def sq_distance(self, points: np.ndarray) -> np.ndarray:
-        return self.tree.query(np.asarray(points, np.float64).reshape(-1, 3))[0] ** 2
+    def sq_distance(self, points: np.ndarray, upper_bound: float | None = None) -> np.ndarray:
+        """Squared distance (metres^2) of (..., 3) metre points to S, flattened to (P,); with
+        ``upper_bound`` (metres) points farther than it get inf (the KD-tree then stops its search early:
+        0.24 s against 1.8 s for the 188k strand points of a preview iteration)."""
+        q = np.asarray(points, np.float64).reshape(-1, 3)
+        if upper_bound is None:
+            return self.tree.query(q)[0] ** 2
+        # a hair beyond the bound, so that points at exactly the bound are still found (the query's test is strict)
+        return self.tree.query(q, distance_upper_bound=float(upper_bound) * (1 + 1e-6) + 1e-12)[0] ** 2
 
 
 def loss_orient(strands: torch.Tensor, f_hair: SDFGrid, surface: SurfaceIndex, unit: float,
@@ -62,7 +76,8 @@ def loss_orient(strands: torch.Tensor, f_hair: SDFGrid, surface: SurfaceIndex, u
     """L_orient and the number M of strand points in it (0 gives a zero loss with a graph)."""
     p = strands[:, :-1].reshape(-1, 3)
     seg = (strands[:, 1:] - strands[:, :-1]).reshape(-1, 3)
-    near = surface.sq_distance(p.detach().cpu().numpy()) / unit ** 2 <= threshold
+    bound = float(np.sqrt(threshold)) * unit  # the threshold as a distance in metres
+    near = surface.sq_distance(p.detach().cpu().numpy(), bound) / unit ** 2 <= threshold
     idx = torch.as_tensor(np.flatnonzero(near), device=p.device)
     if len(idx) == 0:
         return strands.sum() * 0.0, 0

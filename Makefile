@@ -57,7 +57,7 @@ run: $(STAMP)
 	@if $(BIN)/python -c "import os, sys, yaml; c = yaml.safe_load(open('config.yaml')); ss = c.get('subjects', []); mb = lambda s: (s.get('masks') or {}).get('backend', 'auto'); sys.exit(0 if any((s.get('landmarks') or {}).get('backend', 'auto') == 'mediapipe' or ((s.get('landmarks') or {}).get('backend', 'auto') == 'auto' and s.get('kind') != 'synthetic') or mb(s) == 'portrait' or (mb(s) == 'auto' and s.get('kind') != 'synthetic' and not s.get('synthetic_video') and not (s.get('kind') == 'multiview' and os.path.isdir(os.path.join(s.get('path', ''), 'masks', 'hair')))) for s in ss) else 1)"; then $(MAKE) mediapipe-venv; fi
 	@if $(BIN)/python -c "import sys, yaml; c = yaml.safe_load(open('config.yaml')); sys.exit(0 if 'abc' in ((c.get('export') or {}).get('formats') or []) else 1)"; then $(MAKE) bpy-venv; fi
 	$(BIN)/python -m hairlib.pipeline.batch $(BIN)/snakemake --keep-going --cores $(CORES) --resources gpu=$(GPUS) --configfile config.yaml $(PROFILE_ARGS)
-	$(BIN)/snakemake --report results/report.html --configfile config.yaml $(PROFILE_ARGS)
+	$(BIN)/snakemake --report results/report.html --cores $(CORES) --configfile config.yaml $(PROFILE_ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests; rc=$$?; if [ $$rc -eq 5 ]; then echo "no tests collected"; exit 1; fi; exit $$rc

@@ -8,6 +8,8 @@ workflow writes it (scene/, head/, masks/, coarse/, surface/; e.g. an oracle sub
     .venv/bin/python benchmarks/bench_fine.py --subject results/synth_straight_medium \
         --vae results/prior/strand_vae.pt --diffusion results/prior/diffusion.pt --profile preview \
         --json benchmarks/reports/bench_fine.json
+    # L_prior's share of an iteration: fine.prior_samples 8 against 32, interleaved rounds in one process
+    .venv/bin/python benchmarks/bench_fine.py --subject ... --methods none --compare-prior-samples 8 32 --iters 5
 """
 
 from __future__ import annotations
@@ -53,56 +55,150 @@ def decoder_throughput(vae, batches=(1900, 10000), steps: int = 5) -> dict:
     return out
 
 
-def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, methods: list[str], iters: int,
-                    overrides: dict | None = None) -> dict:
-    from hairlib.coarse.grids import load_grid
-    from hairlib.fine.config import PROFILES, method_config
-    from hairlib.fine.decode import load_fitted_head
-    from hairlib.fine.trainer import FineModel, _weights, compute_losses
-    from hairlib.geometry.rays import bounding_sphere
-    from hairlib.head import scene_to_metres
-    from hairlib.io.scene import load_scene
-    from hairlib.pipeline.fine import build_inputs
-    from hairlib.stage_config import override
 
-    scene = load_scene(subject / "scene")
-    f = scene_to_metres(subject / "head")
-    unit = float(bounding_sphere(scene.scale_mat)[1]) * f
-    head, verts = load_fitted_head(subject / "head")
-    f_hair = load_grid(subject / "coarse" / "hair_sdf.npz")
-    if diffusion:
-        from hairlib.prior.train_diffusion import load_diffusion
+class _Subject:
+    """A subject folder's Stage II inputs and the priors, loaded once; :meth:`stepper` gives one training
+    step (losses of ``compute_losses`` + backward + Adam) of a config."""
 
-        D = load_diffusion(diffusion, "cpu")
-    else:  # random weights of the profile's denoiser (the time depends on the architecture only)
-        from hairlib.prior.train_diffusion import build_model, resolve_profile
+    def __init__(self, subject: Path, vae, diffusion: str | None, profile: str) -> None:
+        from hairlib.coarse.grids import load_grid
+        from hairlib.fine.decode import load_fitted_head
+        from hairlib.geometry.rays import bounding_sphere
+        from hairlib.head import scene_to_metres
+        from hairlib.io.scene import load_scene
 
-        D = build_model(resolve_profile(profile), 0.5, vae.latent_dim, 1.0).eval()
-    out = {}
-    for m in methods:
-        cfg = method_config(override(PROFILES[profile], overrides or {}, "fine"), m)
-        inputs, dec = build_inputs(scene, subject / "coarse", subject / "surface", subject / "masks", head, verts,
-                                   f_hair, vae, cfg, f, unit, "cpu")
+        self.subject, self.vae = subject, vae
+        self.scene = load_scene(subject / "scene")
+        self.f = scene_to_metres(subject / "head")
+        self.unit = float(bounding_sphere(self.scene.scale_mat)[1]) * self.f
+        self.head, self.verts = load_fitted_head(subject / "head")
+        self.f_hair = load_grid(subject / "coarse" / "hair_sdf.npz")
+        if diffusion:
+            from hairlib.prior.train_diffusion import load_diffusion
+
+            self.D = load_diffusion(diffusion, "cpu")
+        else:  # random weights of the profile's denoiser (the time depends on the architecture only)
+            from hairlib.prior.train_diffusion import build_model, resolve_profile
+
+            self.D = build_model(resolve_profile(profile), 0.5, vae.latent_dim, 1.0).eval()
+
+    def inputs(self, cfg):
+        """(FineInputs, StrandDecoder) of ``cfg``, as rule ``fine`` builds them."""
+        from hairlib.pipeline.fine import build_inputs
+
+        s = self.subject
+        return build_inputs(self.scene, s / "coarse", s / "surface", s / "masks", self.head, self.verts,
+                            self.f_hair, self.vae, cfg, self.f, self.unit, "cpu")
+
+    def stepper(self, cfg):
+        """(step, state): ``step()`` runs one iteration with ``state["cfg"]`` (replaceable between calls)."""
+        from hairlib.fine.trainer import FineModel, _weights, compute_losses
+
+        inputs, dec = self.inputs(cfg)
         model = FineModel(cfg, inputs.render_modules)
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
         gen = torch.Generator().manual_seed(0)
         w = _weights(cfg)
-        state = {"step": 0}
+        state = {"step": 0, "cfg": cfg}
 
         def step():
-            terms, _ = compute_losses(state["step"], model, dec, inputs, cfg, D, gen)
+            terms, _ = compute_losses(state["step"], model, dec, inputs, state["cfg"], self.D, gen)
             total = sum(w[k] * v for k, v in terms.items())
             opt.zero_grad()
             total.backward()
             opt.step()
             state["step"] += 1
 
+        return step, state
+
+
+def iteration_times(subject: Path, vae, diffusion: str | None, profile: str, methods: list[str], iters: int,
+                    overrides: dict | None = None) -> dict:
+    from hairlib.fine.config import PROFILES, method_config
+    from hairlib.stage_config import override
+
+    subj = _Subject(subject, vae, diffusion, profile)
+    out = {}
+    for m in methods:
+        cfg = method_config(override(PROFILES[profile], overrides or {}, "fine"), m)
+        step, _ = subj.stepper(cfg)
         step()  # warm-up
         n, wall, cpu = timed_calls(step, iters, max_seconds=120)
         out[m] = {"seconds_per_iteration": round(wall / n, 3), "cpu_seconds_per_iteration": round(cpu / n, 3),
                   "iterations_timed": n, "projected_training_minutes": round(wall / n * cfg.iterations / 60, 1)}
         print(m, out[m], flush=True)
     return out
+
+
+def term_times(subject: Path, vae, diffusion: str | None, profile: str, iters: int) -> dict:
+    """Mean seconds of each part of a ``fine`` iteration (forward of each loss term, then one backward
+    of the weighted sum), over ``iters`` iterations after one warm-up."""
+    from hairlib.fine import losses as FL
+    from hairlib.fine.config import PROFILES, method_config
+    from hairlib.fine.decode import even_root_indices
+    from hairlib.fine.texture import sample_texture
+    from hairlib.fine.trainer import FineModel, _weights
+
+    subj = _Subject(subject, vae, diffusion, profile)
+    cfg = method_config(PROFILES[profile], "fine")
+    inputs, dec = subj.inputs(cfg)
+    model = FineModel(cfg, inputs.render_modules)
+    gen = torch.Generator().manual_seed(0)
+    w = _weights(cfg)
+    sums: dict[str, float] = {}
+    for it in range(iters + 1):
+        t: dict[str, float] = {}
+        terms: dict[str, torch.Tensor] = {}
+
+        def timed(name, fn):
+            t0 = time.perf_counter()
+            r = fn()
+            t[name] = time.perf_counter() - t0
+            return r
+
+        Zg, Za = timed("texture_unet", model.textures)
+        idx = even_root_indices(inputs.roots, cfg.strands_per_iter, gen)
+        strands, _ = timed("decode", lambda: dec(Zg, idx))
+        terms["vol"] = timed("vol", lambda: FL.loss_vol(strands, inputs.f_hair, inputs.unit))
+        K = min(cfg.chamfer_points, len(inputs.surface_points))
+        pick = torch.randperm(len(inputs.surface_points), generator=gen)[:K]
+        terms["chm"] = timed("chm", lambda: FL.loss_chamfer(inputs.surface_points[pick], strands, inputs.unit))
+        terms["orient"] = timed("orient", lambda: FL.loss_orient(strands, inputs.f_hair, inputs.surface_index,
+                                                                 inputs.unit, cfg.orient_threshold)[0])
+        terms["prior"] = timed("prior", lambda: FL.loss_prior(subj.D, Zg, inputs.scalp_mask, cfg.prior_samples, gen))
+        z_app = sample_texture(Za, inputs.roots.subset(idx).uv.to(Za.dtype))
+        rt = timed("render", lambda: inputs.render_loss(it, strands, z_app))
+        terms["silhouette"], terms["rgb"] = rt["silhouette"], rt["rgb"]
+        timed("backward", lambda: sum(w[k] * v for k, v in terms.items()).backward())
+        if it:  # the first iteration is the warm-up
+            for k, v in t.items():
+                sums[k] = sums.get(k, 0.0) + v
+    out = {k: round(v / iters, 3) for k, v in sums.items()}
+    out["total"] = round(sum(sums.values()) / iters, 3)
+    print("terms", out, flush=True)
+    return out
+
+
+def prior_samples_rounds(subject: Path, vae, diffusion: str | None, profile: str, counts: list[int], iters: int,
+                         rounds: int = 2) -> dict:
+    """Seconds per ``fine`` iteration with each ``fine.prior_samples`` of ``counts``, timed in interleaved
+    rounds on one model in one process (so the host's drift between processes does not enter the
+    comparison)."""
+    import dataclasses
+
+    from hairlib.fine.config import PROFILES, method_config
+
+    base = method_config(PROFILES[profile], "fine")
+    step, state = _Subject(subject, vae, diffusion, profile).stepper(base)
+    step()  # warm-up
+    out: dict[str, list[float]] = {str(c): [] for c in counts}
+    for _ in range(rounds):
+        for c in counts:
+            state["cfg"] = dataclasses.replace(base, prior_samples=int(c))
+            n, wall, _ = timed_calls(step, iters, max_seconds=120)
+            out[str(c)].append(round(wall / n, 3))
+            print(f"prior_samples {c}: {wall / n:.3f} s/it", flush=True)
+    return {"seconds_per_iteration_by_round": out, "iterations_per_round": iters}
 
 
 def main() -> None:
@@ -115,6 +211,9 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--prior-samples", type=int, default=None, help="replace fine.prior_samples of the profile")
+    ap.add_argument("--terms", action="store_true", help="time each part of a fine iteration")
+    ap.add_argument("--compare-prior-samples", type=int, nargs="+", default=None,
+                    help="time method fine with each of these fine.prior_samples in interleaved rounds")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -131,7 +230,14 @@ def main() -> None:
     if a.subject:
         ov = {} if a.prior_samples is None else {"prior_samples": a.prior_samples}
         rep["overrides"] = ov
-        rep["iteration"] = iteration_times(a.subject, vae, a.diffusion, a.profile, a.methods.split(","), a.iters, ov)
+        methods = [m for m in a.methods.split(",") if m and m != "none"]
+        if methods:
+            rep["iteration"] = iteration_times(a.subject, vae, a.diffusion, a.profile, methods, a.iters, ov)
+    if a.subject and a.terms:
+        rep["terms_seconds"] = term_times(a.subject, vae, a.diffusion, a.profile, a.iters)
+    if a.subject and a.compare_prior_samples:
+        rep["prior_samples_rounds"] = prior_samples_rounds(a.subject, vae, a.diffusion, a.profile,
+                                                           a.compare_prior_samples, a.iters)
     rep["machine"]["load_avg_1min_end"] = machine_info()["load_avg_1min"]
     rep["seconds"] = round(time.perf_counter() - t0, 1)
     write_json(a.json, rep)

@@ -3,7 +3,8 @@
 For every subject and method of a results folder (and the ground truth), on every 20th strand
 resampled to 100 points: the share of points inside f_hair (Stage I's hair SDF), the mean
 |b . beta| of the segment directions b against Stage I's orientation field beta (1 = aligned, 0.5 =
-random directions in 3D), and the mean strand length. The ground-truth row says what the fields
+random directions in 3D), the mean |cos| between consecutive segments (1 = smooth; it tells a strand
+that zig-zags from one that runs smoothly in the wrong direction), and the mean strand length. The ground-truth row says what the fields
 allow (issue #16's diagnosis of a `fine` that scores below the baselines).
 
     .venv/bin/python benchmarks/fine_diagnosis.py /work/run1/results --methods fine prior_sample field_trace \
@@ -35,8 +36,11 @@ def strand_stats(path: Path, grid, every: int = 20) -> dict:
     with torch.no_grad():
         inside = grid.query(p) < 0
         cos = (b * grid.beta(p)).sum(-1).abs()
+    d = b.reshape(len(arr), -1, 3)
+    smooth = (d[:, 1:] * d[:, :-1]).sum(-1).abs().mean()  # 1 = no kinks between consecutive segments
     return {"strands": int(len(arr)), "inside_f_hair": round(float(inside.float().mean()), 3),
             "mean_abs_cos_beta": round(float(cos.mean()), 3),
+            "mean_abs_cos_consecutive_segments": round(float(smooth), 3),
             "mean_length_m": round(float(np.linalg.norm(arr[:, 1:] - arr[:, :-1], axis=-1).sum(1).mean()), 4)}
 
 
@@ -51,7 +55,7 @@ def main() -> None:
     from hairlib.coarse.grids import load_grid
     from hairlib.io.scene import load_scene
 
-    subjects = a.subjects or sorted(p.name for p in a.results.iterdir() if (p / "coarse").is_dir() and (p / "fine").is_dir())
+    subjects = a.subjects or sorted(p.name for p in a.results.iterdir() if (p / "coarse" / "hair_sdf.npz").is_file() and (p / "fine").is_dir())
     extra: dict[str, list[tuple[str, Path]]] = {}
     for e in a.extra:
         s, label, path = e.split("=", 2)

@@ -71,7 +71,10 @@ class FineConfig:
     iterations: int = 500
     """optimisation steps (500 in preview: about 1.6 s each on the 2-core CPU, so the job stays near the
     15-minute target; benchmarks/reports/fine_iteration_preview.md)."""
-    lr: float = 1e-3
+    lr: float = 3e-4
+    """Adam learning rate (1e-3 in the paper; 3e-4 in preview, where 1e-3 made the straight fit oscillate
+    and F(3/30) was 18.8 / 29.4 against 28.2 / 33.4 with 3e-4 on the straight / curly subjects:
+    benchmarks/reports/make_run_preview_fc1ec0c/README.md)."""
     milestones: tuple[int, ...] = (200, 300, 400)
     """MultiStepLR milestones (the paper's 40k/60k/80k of 100k, scaled)."""
     gamma: float = 0.5
@@ -130,7 +133,7 @@ PROFILES = {
                        checkpoint_every=10, log_every=5),
     "preview": FineConfig(),
     "paper": FineConfig(unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
-                        milestones=(40_000, 60_000, 80_000), prior_samples=32, render_resolution=512, render_strands=1900, checkpoint_every=5000,
+                        milestones=(40_000, 60_000, 80_000), prior_samples=32, lr=1e-3, render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }
 

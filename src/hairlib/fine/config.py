@@ -69,8 +69,8 @@ class FineConfig:
     strands_per_iter: int = 1900
     """N strands decoded per iteration, spread evenly over the scalp faces."""
     iterations: int = 500
-    """optimisation steps (500 in preview: about 1.6 s each on the 2-core CPU, so the job stays near the
-    15-minute target; benchmarks/reports/fine_iteration_preview.md)."""
+    """optimisation steps (500 in preview: 1.7 s each at the start of a fit and 2-3 s later on the 2-core
+    CPU, 17-25 minutes a job; benchmarks/reports/fine_iteration_preview.md)."""
     lr: float = 3e-4
     """Adam learning rate (1e-3 in the paper; 3e-4 in preview, where 1e-3 made the straight fit oscillate
     and F(3/30) was 18.8 / 29.4 against 28.2 / 33.4 with 3e-4 on the straight / curly subjects:
@@ -83,8 +83,8 @@ class FineConfig:
     orient_threshold: float = 0.001
     """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
     prior_samples: int = 8
-    """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation (32 in the paper; 8 in preview, where
-    32 took 0.6 of a 2.2 s iteration)."""
+    """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation (32 in the paper; 8 in preview:
+    1.28 against 1.55 s per iteration, benchmarks/reports/fine_iteration_prior_samples.json)."""
     prior_start: int = 0
     """first iteration with L_prior."""
     render_start: int = 0

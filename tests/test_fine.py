@@ -12,7 +12,7 @@ import torch
 from hairlib.coarse.grids import SDFGrid
 from hairlib.fine.config import ALL_METHODS, METHODS, PROFILES, FineConfig, method_config
 from hairlib.fine.decode import ScalpRoots, StrandDecoder, even_root_indices, place_strands, sample_scalp_roots
-from hairlib.fine.losses import SurfaceIndex, loss_chamfer, loss_orient, loss_vol
+from hairlib.fine.losses import SurfaceIndex, hair_extent, loss_chamfer, loss_length, loss_orient, loss_vol, plausible_max_length
 from hairlib.fine.texture import TextureUNet, sample_texture
 
 
@@ -29,6 +29,29 @@ def _sphere_grid(radius: float = 0.1, n: int = 33, half: float = 0.2, beta=(0.0,
     sdf = X.norm(dim=-1) - radius
     o = torch.tensor(beta, dtype=torch.float32).expand(n, n, n, 3).contiguous()
     return SDFGrid(sdf, torch.full((3,), -half), torch.full((3,), half), o)
+
+
+def test_loss_length_penalises_only_the_excess() -> None:
+    t = torch.linspace(0, 1, 11)[:, None]
+    long = (t * torch.tensor([0.3, 0.0, 0.0]))[None]  # 0.3 m
+    short = (t * torch.tensor([0.0, 0.1, 0.0]))[None]  # 0.1 m
+    s = torch.cat([long, short]).requires_grad_(True)
+    L = loss_length(s, max_length=0.2, unit=0.5)
+    assert float(L.detach()) == pytest.approx(((0.3 - 0.2) / 0.5) ** 2 / 2, rel=1e-5)  # mean over the two strands
+    L.backward()
+    assert float(s.grad[0].abs().sum()) > 0 and float(s.grad[1].abs().sum()) == 0.0
+
+
+def test_hair_extent_of_a_ball_around_one_root() -> None:
+    g = _sphere_grid(radius=0.1, n=65, half=0.15)
+    root = np.zeros((1, 3))
+    # distances of uniform points in a ball of radius r from its centre: P(d <= x) = (x / r)^3
+    for q in (0.5, 0.9):
+        assert hair_extent(g, root, q) == pytest.approx(0.1 * q ** (1 / 3), abs=0.005)  # within a voxel (4.7 mm)
+    assert plausible_max_length(g, root, 2.0, 0.9) == pytest.approx(2 * hair_extent(g, root, 0.9))
+    empty = SDFGrid(g.sdf + 1.0, g.bbox_min, g.bbox_max, g.orientation)
+    with pytest.raises(ValueError, match="no sample inside"):
+        hair_extent(empty, root, 0.9)
 
 
 def test_place_strands_matches_numpy_unalign(head) -> None:
@@ -158,7 +181,7 @@ def _toy_inputs(head, cfg: FineConfig, bad: bool = False):
     surf = torch.as_tensor(c + 0.15 * np.random.default_rng(0).normal(size=(300, 3)), dtype=torch.float32)
     roots = sample_scalp_roots(head, v, cfg.num_roots, seed=0)
     mask = torch.as_tensor(scalp_grid_full(head, v, cfg.texture_resolution).mask)
-    return FineInputs(g, surf, roots, mask, 0.2)
+    return FineInputs(g, surf, roots, mask, 0.2, max_length=0.3)
 
 
 def _geom_cfg(**kw) -> FineConfig:

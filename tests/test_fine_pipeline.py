@@ -62,7 +62,7 @@ def test_fine_outputs(subject, method) -> None:
         assert cfg["losses"]["prior"] is False and cfg["losses"]["rgb"] is False
         assert (out / "checkpoints" / "ckpt_step3.pt").is_file()
     if method == "fine":
-        assert set(m["training"]["final"]) == {"vol", "chm", "orient", "silhouette", "rgb", "prior"}
+        assert set(m["training"]["final"]) == {"vol", "chm", "orient", "silhouette", "rgb", "prior", "length"}
 
 
 def test_render_loss_gradients_reach_the_texture(subject) -> None:

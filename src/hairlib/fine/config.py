@@ -32,13 +32,20 @@ class LossConfig:
     """L_rgb: masked L1 between the neural render and the image of that view."""
     prior: bool = True
     """L_prior: the diffusion prior's L_diff on random 32 x 32 sub-samplings of Z_geom."""
+    length: bool = True
+    """L_len (ours, not in the paper): mean relu(strand length - l_max)^2, l_max the longest plausible
+    strand of Stage I's hair volume (``FineConfig.max_length_factor``; hairlib.fine.losses)."""
     w_vol: float = 1.0
     w_chm: float = 1.0
-    w_orient: float = 0.01
+    w_orient: float = 0.1
+    """0.01 in the supplement (the ``paper`` profile). Preview fits 500 iterations, not 100k, and at 0.01
+    L_orient loses to the other terms: the straight subject's F(3/30) was 28.2 at 0.01 and 34.4 at 0.1
+    (the curly one 33.4 and 30.3; its Stage I beta is 59 deg off, benchmarks/reports/fine_study/)."""
     w_silhouette: float = 1e-5
     """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
     w_rgb: float = 1e-3
     w_prior: float = 1e-3
+    w_length: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -81,6 +88,12 @@ class FineConfig:
     chamfer_points: int = 10_000
     """K points of S per iteration for L_chm."""
     orient_threshold: float = 0.001
+    max_length_factor: float = 2.2
+    """l_max of L_len = this x the distance from the scalp within which ``extent_quantile`` of f_hair's
+    inside lies (the longest ground-truth strand is 2.2x that extent on our synthetic subjects)."""
+    extent_quantile: float = 0.9
+    """quantile of the hair volume's distances to the scalp that defines its extent (below 1: floaters
+    of Stage I's volume far from the head do not count)."""
     """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
     prior_samples: int = 8
     """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation (32 in the paper; 8 in preview:
@@ -122,6 +135,10 @@ class FineConfig:
                   "checkpoint_every", "log_every", "export_strands", "render_resolution", "render_strands"):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key 'fine.{k}': {getattr(self, k)} must be >= 1")
+        if self.max_length_factor <= 0:
+            raise ValueError(f"config key 'fine.max_length_factor': {self.max_length_factor} must be > 0")
+        if not 0 < self.extent_quantile <= 1:
+            raise ValueError(f"config key 'fine.extent_quantile': {self.extent_quantile} must lie in (0, 1]")
         if self.strands_per_iter > self.num_roots:
             raise ValueError(f"config key 'fine.strands_per_iter': {self.strands_per_iter} > num_roots {self.num_roots}")
 
@@ -132,7 +149,7 @@ PROFILES = {
                        chamfer_points=1000, prior_samples=2, render_resolution=48, render_strands=100, export_strands=1000,
                        checkpoint_every=10, log_every=5),
     "preview": FineConfig(),
-    "paper": FineConfig(unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
+    "paper": FineConfig(losses=LossConfig(w_orient=0.01), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
                         milestones=(40_000, 60_000, 80_000), prior_samples=32, lr=1e-3, render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }

@@ -10,7 +10,12 @@ the supplement's weights and the orientation threshold keep their meaning.
 * L_orient = mean_m (1 - |b_m . beta(p_m)|) over the strand points p_m (all but the last) whose
   squared distance to S is at most ``threshold`` (0.001 unit-sphere units^2 in the official code),
   b_m the unit direction of segment m;
-* L_prior: :func:`hairlib.prior.edm.prior_loss` on random 32 x 32 sub-samplings of Z_geom.
+* L_prior: :func:`hairlib.prior.edm.prior_loss` on random 32 x 32 sub-samplings of Z_geom;
+* L_len (ours, not in the paper) = mean_i relu(l_i - l_max)^2, l_i the length of strand i and l_max
+  the longest plausible strand of the subject's hair volume (:func:`plausible_max_length`): L_chm
+  rewards long strands that sweep more of S, and at preview scale nothing in the paper's terms stops
+  them (curly subject: fitted strands 0.36 m long against 0.07 m true,
+  benchmarks/reports/make_run_preview_fc1ec0c/fine_diagnosis.json).
 """
 
 from __future__ import annotations
@@ -84,6 +89,33 @@ def loss_orient(strands: torch.Tensor, f_hair: SDFGrid, surface: SurfaceIndex, u
     b = seg[idx] / seg[idx].norm(dim=-1, keepdim=True).clamp_min(1e-12)
     beta = f_hair.beta(p[idx].detach())
     return (1.0 - (b * beta).sum(-1).abs()).mean(), int(len(idx))
+
+
+def hair_extent(f_hair: SDFGrid, roots: np.ndarray, quantile: float) -> float:
+    """Distance (metres) from the scalp within which ``quantile`` of the hair volume lies: the
+    ``quantile``-th quantile, over the samples of ``f_hair`` inside the hair (f_hair < 0), of the
+    distance to the nearest of the (M, 3) metre scalp ``roots``. A quantile below 1 ignores floaters
+    of Stage I's volume far from the head."""
+    inside = f_hair.coords()[f_hair.sdf < 0].detach().cpu().numpy()
+    if len(inside) == 0:
+        raise ValueError("fine/losses.py: f_hair has no sample inside the hair (f_hair < 0)")
+    d, _ = cKDTree(np.asarray(roots, np.float64), **_TREE).query(inside)
+    return float(np.quantile(d, quantile))
+
+
+def plausible_max_length(f_hair: SDFGrid, roots: np.ndarray, factor: float, quantile: float) -> float:
+    """l_max = ``factor`` x :func:`hair_extent` (metres): the longest strand the volume makes plausible.
+
+    A strand that hangs or curls runs longer than the straight distance from its root to where it
+    ends; on our synthetic subjects the longest ground-truth strand is 2.2x the 0.9-quantile extent
+    (curly short: 0.098 m against 0.044 m; straight medium: 0.244 m against 0.117 m)."""
+    return float(factor) * hair_extent(f_hair, roots, quantile)
+
+
+def loss_length(strands: torch.Tensor, max_length: float, unit: float) -> torch.Tensor:
+    """L_len of (N, L, 3) metre strands: mean relu(length - ``max_length``)^2, unit-sphere units."""
+    length = (strands[:, 1:] - strands[:, :-1]).norm(dim=-1).sum(-1)
+    return (torch.relu(length - float(max_length)) / unit).pow(2).mean()
 
 
 def loss_prior(D, Z_geom: torch.Tensor, mask, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:

@@ -1,7 +1,8 @@
 """Stage II optimisation loop: Adam on the texture U-Net (and the renderer), MultiStep decay,
 checkpoints that resume exactly, and a guard that stops on a NaN naming the step and every loss term.
 
-L_fine = w_vol L_vol + w_chm L_chm + w_orient L_orient + w_mask L_mask + w_rgb L_rgb + w_prior L_prior,
+L_fine = w_vol L_vol + w_chm L_chm + w_orient L_orient + w_mask L_mask + w_rgb L_rgb + w_prior L_prior
+(+ w_length L_len, ours),
 each term switched on or off by :class:`hairlib.fine.config.LossConfig`.
 """
 
@@ -24,7 +25,7 @@ from hairlib.stage_config import config_dict
 
 from .config import FineConfig, uses_render
 from .decode import ScalpRoots, StrandDecoder, even_root_indices
-from .losses import SurfaceIndex, loss_chamfer, loss_orient, loss_prior, loss_vol
+from .losses import SurfaceIndex, loss_chamfer, loss_length, loss_orient, loss_prior, loss_vol
 from .texture import TextureUNet, sample_texture
 
 log = logging.getLogger("hairlib")
@@ -45,6 +46,7 @@ class FineInputs:
         unit: radius of the scene's bounding sphere, metres (the losses' length unit).
         render_loss: the L_render callable (None when no render term is on).
         render_modules: trainable modules the render loss owns (neural renderer), optimised with the texture.
+        max_length: l_max of L_len, metres (None: L_len needs it and raises).
     """
 
     f_hair: SDFGrid
@@ -54,6 +56,7 @@ class FineInputs:
     unit: float
     render_loss: RenderLossFn | None = None
     render_modules: list[nn.Module] = field(default_factory=list)
+    max_length: float | None = None
     surface_index: SurfaceIndex | None = None
     """KD-tree over S for L_orient's proximity test (built from ``surface_points`` when None)."""
 
@@ -80,7 +83,8 @@ class FineModel(nn.Module):
 
 def _weights(cfg: FineConfig) -> dict[str, float]:
     L = cfg.losses
-    return {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior") if getattr(L, k)}
+    return {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior", "length")
+            if getattr(L, k)}
 
 
 def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: FineInputs, cfg: FineConfig,
@@ -101,6 +105,10 @@ def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: 
     if L.orient:
         terms["orient"], m = loss_orient(strands, inputs.f_hair, inputs.surface_index, inputs.unit, cfg.orient_threshold)
         info["orient_points"] = float(m)
+    if L.length:
+        if inputs.max_length is None:
+            raise ValueError("fine: loss 'length' is on but FineInputs.max_length is None")
+        terms["length"] = loss_length(strands, inputs.max_length, inputs.unit)
     if L.prior and step >= cfg.prior_start:
         if D is None:
             raise ValueError("fine: loss 'prior' is on but no diffusion prior was given")

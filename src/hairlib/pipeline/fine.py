@@ -93,7 +93,14 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
         log.info("fine: render-loss hair masks (mask_source %r) from %s", cfg.mask_source,
                  hair_mask_dir(cfg, masks_dir, coarse_dir)[0])
         render_loss, render_modules = build_render_loss(scene, masks_dir, coarse_dir, cfg, scene_to_metres, dev)
-    return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules), decoder
+    max_length = None
+    if cfg.losses.length:
+        from ..fine.losses import plausible_max_length
+
+        max_length = plausible_max_length(f_hair, roots.points.cpu().numpy(), cfg.max_length_factor, cfg.extent_quantile)
+        log.info("fine: L_len's l_max %.4f m (%.2f x the %.2f-quantile extent of f_hair from the scalp)", max_length,
+                 cfg.max_length_factor, cfg.extent_quantile)
+    return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules, max_length), decoder
 
 
 def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path, head_dir: str | Path,

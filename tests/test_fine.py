@@ -207,6 +207,9 @@ def test_training_lowers_the_geometry_loss_and_resumes(head, tmp_path) -> None:
     assert chm[-1] < chm[0]
     # killed after 10 steps, then resumed: the same weights as the uninterrupted run
     train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / "cut", stop_after=10)
+    # asked to stop at a step it has already reached, a resumed run takes no step
+    at10, s10 = train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / "cut", stop_after=10)
+    assert s10["steps"] == 10 and s10["resumed_from"] == 10
     resumed, s2 = train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / "cut")
     assert s2["resumed_from"] == 10
     for a, b in zip(model.state_dict().values(), resumed.state_dict().values()):

@@ -160,8 +160,9 @@ def train_fine(inputs: FineInputs, decoder: StrandDecoder, cfg: FineConfig, run_
     curves = CurveLogger(run / "curves.csv", run / "curves.png", resume_step=start if start else None)
     weights = _weights(cfg)
     t0, terms, info = time.perf_counter(), {}, {}
-    step = start
-    for step in range(start, cfg.iterations):
+    end = cfg.iterations if stop_after is None else min(cfg.iterations, max(start, int(stop_after)))
+    done = start
+    for step in range(start, end):
         terms, info = compute_losses(step, model, decoder, inputs, cfg, D, gen)
         total = sum(weights[k] * v for k, v in terms.items())
         values = {**{k: float(v.detach()) for k, v in terms.items()}, "total": float(total.detach())}
@@ -181,15 +182,13 @@ def train_fine(inputs: FineInputs, decoder: StrandDecoder, cfg: FineConfig, run_
         if ckpt.due(done) or done == cfg.iterations:
             ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=config_dict(cfg),
                       generators={"fine": gen}, extra={"guard": guard.state_dict()})
-        if stop_after is not None and done >= stop_after:
-            break
     seconds = time.perf_counter() - t0
-    steps_run = max(step + 1 - start, 0) if cfg.iterations > start else 0
+    steps_run = done - start
     try:
         curves.plot()
     except Exception as exc:  # noqa: BLE001 - a plot is never worth failing the run
         log.warning("fine: curve plot failed: %s", exc)
-    summary = {"steps": int(step + 1 if cfg.iterations > start else start), "resumed_from": start,
+    summary = {"steps": int(done), "resumed_from": start,
                "seconds": round(seconds, 2), "seconds_per_iteration": round(seconds / max(steps_run, 1), 4),
                "final": {k: float(v.detach()) for k, v in terms.items()}, "info": info}
     for k, v in summary["final"].items():

@@ -1,6 +1,6 @@
 """Markdown table of benchmarks/fine_study.py results: one row per study and evaluation step.
 
-    .venv/bin/python benchmarks/fine_study_table.py benchmarks/reports/fine_study/*.json \
+    .venv/bin/python benchmarks/fine_study_table.py benchmarks/reports/fine_study/study_*.json \
         --md benchmarks/reports/fine_study/README_table.md
 """
 

@@ -31,6 +31,27 @@ def _sphere_grid(radius: float = 0.1, n: int = 33, half: float = 0.2, beta=(0.0,
     return SDFGrid(sdf, torch.full((3,), -half), torch.full((3,), half), o)
 
 
+def test_kd_queries_do_not_depend_on_the_worker_count() -> None:
+    from hairlib.fine.losses import nearest_indices
+
+    rng = np.random.default_rng(0)
+    pts, q = rng.normal(size=(5000, 3)), rng.normal(size=(3000, 3))
+    d1, i1 = nearest_indices(q, pts, workers=1)
+    d2, i2 = nearest_indices(q, pts, workers=2)
+    np.testing.assert_array_equal(i1, i2)
+    np.testing.assert_array_equal(d1, d2)
+    surf, before = SurfaceIndex(pts), torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        a = surf.sq_distance(q, 0.05)
+        torch.set_num_threads(2)
+        b = surf.sq_distance(q, 0.05)
+    finally:
+        torch.set_num_threads(before)
+    np.testing.assert_array_equal(a, b)
+    assert np.isfinite(a).any() and np.isinf(a).any()  # the bound leaves some points unmatched
+
+
 def test_loss_length_penalises_only_the_excess() -> None:
     t = torch.linspace(0, 1, 11)[:, None]
     long = (t * torch.tensor([0.3, 0.0, 0.0]))[None]  # 0.3 m

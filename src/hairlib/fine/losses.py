@@ -40,9 +40,16 @@ def loss_vol(strands: torch.Tensor, f_hair: SDFGrid, unit: float) -> torch.Tenso
 _TREE = dict(balanced_tree=False, compact_nodes=False)
 
 
-def nearest_indices(queries: np.ndarray, points: np.ndarray, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest of (P, 3) ``points`` to each (K, 3) query: (distances (K,), indices (K,))."""
-    d, i = cKDTree(points, **_TREE).query(queries, workers=workers)
+def _workers() -> int:
+    """KD-tree query workers: torch's CPU threads, i.e. the rule's ``threads`` (hairlib.device's policy).
+    The queries run while torch's threads idle; their answers do not depend on the count."""
+    return max(1, int(torch.get_num_threads()))
+
+
+def nearest_indices(queries: np.ndarray, points: np.ndarray, workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest of (P, 3) ``points`` to each (K, 3) query: (distances (K,), indices (K,)); ``workers``
+    None: torch's thread count."""
+    d, i = cKDTree(points, **_TREE).query(queries, workers=_workers() if workers is None else int(workers))
     return d, i
 
 
@@ -71,9 +78,10 @@ class SurfaceIndex:
         0.24 s against 1.8 s for the 188k strand points of a preview iteration)."""
         q = np.asarray(points, np.float64).reshape(-1, 3)
         if upper_bound is None:
-            return self.tree.query(q)[0] ** 2
+            return self.tree.query(q, workers=_workers())[0] ** 2
         # a hair beyond the bound, so that points at exactly the bound are still found (the query's test is strict)
-        return self.tree.query(q, distance_upper_bound=float(upper_bound) * (1 + 1e-6) + 1e-12)[0] ** 2
+        return self.tree.query(q, distance_upper_bound=float(upper_bound) * (1 + 1e-6) + 1e-12,
+                               workers=_workers())[0] ** 2
 
 
 def loss_orient(strands: torch.Tensor, f_hair: SDFGrid, surface: SurfaceIndex, unit: float,

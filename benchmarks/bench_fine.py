@@ -201,6 +201,31 @@ def prior_samples_rounds(subject: Path, vae, diffusion: str | None, profile: str
     return {"seconds_per_iteration_by_round": out, "iterations_per_round": iters}
 
 
+def compile_rounds(subject: Path, vae, diffusion: str | None, profile: str, iters: int, rounds: int = 2) -> dict:
+    """Seconds per ``fine`` iteration with ``fine.compile_decoder`` off and on, in interleaved rounds in
+    one process (two models; each warmed up first, the compiled one's warm-up holds the compile)."""
+    import dataclasses
+
+    from hairlib.fine.config import PROFILES, method_config
+
+    base = method_config(PROFILES[profile], "fine")
+    sub = _Subject(subject, vae, diffusion, profile)
+    steppers, warm = {}, {}
+    for flag in (False, True):
+        step, _ = sub.stepper(dataclasses.replace(base, compile_decoder=flag))
+        t = time.perf_counter()
+        step()
+        warm[str(flag)] = round(time.perf_counter() - t, 2)
+        steppers[str(flag)] = step
+    out: dict[str, list[float]] = {k: [] for k in steppers}
+    for _ in range(rounds):
+        for k, step in steppers.items():
+            n, wall, _ = timed_calls(step, iters, max_seconds=120)
+            out[k].append(round(wall / n, 3))
+            print(f"compile_decoder {k}: {wall / n:.3f} s/it", flush=True)
+    return {"seconds_per_iteration_by_round": out, "warmup_seconds": warm, "iterations_per_round": iters}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--profile", default="preview", choices=["test", "preview", "paper"])
@@ -214,6 +239,8 @@ def main() -> None:
     ap.add_argument("--terms", action="store_true", help="time each part of a fine iteration")
     ap.add_argument("--compare-prior-samples", type=int, nargs="+", default=None,
                     help="time method fine with each of these fine.prior_samples in interleaved rounds")
+    ap.add_argument("--compare-compile", action="store_true",
+                    help="time method fine with fine.compile_decoder off and on in interleaved rounds")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -238,6 +265,8 @@ def main() -> None:
     if a.subject and a.compare_prior_samples:
         rep["prior_samples_rounds"] = prior_samples_rounds(a.subject, vae, a.diffusion, a.profile,
                                                            a.compare_prior_samples, a.iters)
+    if a.subject and a.compare_compile:
+        rep["compile_rounds"] = compile_rounds(a.subject, vae, a.diffusion, a.profile, a.iters)
     rep["machine"]["load_avg_1min_end"] = machine_info()["load_avg_1min"]
     rep["seconds"] = round(time.perf_counter() - t0, 1)
     write_json(a.json, rep)

@@ -52,6 +52,25 @@ def test_kd_queries_do_not_depend_on_the_worker_count() -> None:
     assert np.isfinite(a).any() and np.isinf(a).any()  # the bound leaves some points unmatched
 
 
+def test_compiled_decoder_matches_eager(head) -> None:
+    from _fine_subject import tiny_vae
+
+    vae = tiny_vae()
+    roots = sample_scalp_roots(head, head.v_template, 300, seed=0)
+    eager, comp = StrandDecoder(vae, roots), StrandDecoder(vae, roots, compile=True)
+    Z = torch.randn(vae.latent_dim, 32, 32, requires_grad=True)
+    idx = torch.arange(0, 300, 3)
+    out = []
+    for dec in (eager, comp):
+        s, _ = dec(Z, idx)
+        (g,) = torch.autograd.grad(s.pow(2).sum(), Z)
+        out.append((s.detach(), g))
+    torch.testing.assert_close(out[0][0], out[1][0], rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(out[0][1], out[1][1], rtol=1e-3, atol=1e-5)
+    with torch.no_grad():  # export path: eager, any chunk size
+        torch.testing.assert_close(comp(Z, idx[:7])[0], eager(Z, idx[:7])[0])
+
+
 def test_loss_length_penalises_only_the_excess() -> None:
     t = torch.linspace(0, 1, 11)[:, None]
     long = (t * torch.tensor([0.3, 0.0, 0.0]))[None]  # 0.3 m

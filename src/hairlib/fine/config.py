@@ -118,6 +118,9 @@ class FineConfig:
     """strands decoded from the scalp texels at export (up to 65k, the texels on the scalp)."""
     bust_trim_depth: float = 0.002
     """exported strands are cut at their first point deeper than this inside f_bust, metres."""
+    compile_decoder: bool = False
+    """run the frozen strand decoder G of the training iterations through ``torch.compile`` (not yet
+    measured at preview: benchmarks/bench_fine.py --compare-compile)."""
     checkpoint_every: int = 100
     log_every: int = 10
     seed: int = 0

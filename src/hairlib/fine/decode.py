@@ -128,17 +128,36 @@ class StrandDecoder(nn.Module):
         chunk: strands decoded per call of G (bounds memory).
     """
 
-    def __init__(self, vae: nn.Module, roots: ScalpRoots, chunk: int = 8192) -> None:
+    def __init__(self, vae: nn.Module, roots: ScalpRoots, chunk: int = 8192, compile: bool = False) -> None:
         super().__init__()
         self.vae = vae.eval()
         for p in self.vae.parameters():
             p.requires_grad_(False)
         self.roots = roots
         self.chunk = int(chunk)
+        self._compiled = None
+        if compile:
+            vae_ = self.vae
+
+            def _decode(z: torch.Tensor) -> torch.Tensor:
+                return vae_.decode_internal(z) / vae_.point_scale
+
+            self._compiled = torch.compile(_decode, dynamic=False)
+
+    def _decode(self, z: torch.Tensor) -> torch.Tensor:
+        """G on one chunk: through ``torch.compile`` while gradients are recorded (the training
+        iterations, one fixed shape), eagerly otherwise (export, with other chunk sizes)."""
+        if self._compiled is not None and torch.is_grad_enabled():
+            try:
+                return self._compiled(z)
+            except Exception as exc:  # noqa: BLE001 - re-raised naming the config key
+                raise RuntimeError(f"config key 'fine.compile_decoder': torch.compile of the strand decoder failed "
+                                   f"({type(exc).__name__}: {exc}); set it to false to decode eagerly") from exc
+        return self.vae.decode(z)
 
     def decode_codes(self, z: torch.Tensor, roots: ScalpRoots) -> torch.Tensor:
         """(N, C) codes at ``roots`` (N of them) -> (N, L, 3) world strands, metres."""
-        parts = [self.vae.decode(z[a:a + self.chunk]) for a in range(0, len(z), self.chunk)]
+        parts = [self._decode(z[a:a + self.chunk]) for a in range(0, len(z), self.chunk)]
         local = torch.cat(parts, 0).to(z.dtype)
         return place_strands(local, roots.rotations.to(z.dtype), roots.points.to(z.dtype))
 

@@ -81,7 +81,7 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
     from ..prior.textures import scalp_grid_full
 
     roots = sample_scalp_roots(head, verts, cfg.num_roots, seed=cfg.seed).to(dev)
-    decoder = StrandDecoder(vae, roots)
+    decoder = StrandDecoder(vae, roots, compile=cfg.compile_decoder)
     mask = torch.as_tensor(scalp_grid_full(head, verts, cfg.texture_resolution).mask, device=dev)
     surface = torch.as_tensor(load_surface_points(surface_dir), device=dev)
     render_loss, render_modules = None, []

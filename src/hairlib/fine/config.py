@@ -119,9 +119,11 @@ class FineConfig:
     """strands decoded from the scalp texels at export (up to 65k, the texels on the scalp)."""
     bust_trim_depth: float = 0.002
     """exported strands are cut at their first point deeper than this inside f_bust, metres."""
-    compile_decoder: bool = False
-    """run the frozen strand decoder G of the training iterations through ``torch.compile`` (not yet
-    measured at preview: benchmarks/bench_fine.py --compare-compile)."""
+    compile_decoder: bool = True
+    """run the frozen strand decoder G of the training iterations through ``torch.compile`` (export
+    decodes eagerly). At preview on the 2-core CPU: 1.82 / 2.14 s per iteration against 2.22 / 2.42
+    eager, in two interleaved rounds (benchmarks/reports/fine_profile/compile_decoder.json). Off in
+    the test profile, where the compile would outweigh its few iterations."""
     checkpoint_every: int = 100
     log_every: int = 10
     seed: int = 0
@@ -151,7 +153,7 @@ PROFILES = {
     "test": FineConfig(texture_resolution=64, unet_width=8, unet_levels=2, unet_input_resolution=32,
                        num_roots=4000, strands_per_iter=200, iterations=30, milestones=(12, 18, 24),
                        chamfer_points=1000, prior_samples=2, render_resolution=48, render_strands=100, export_strands=1000,
-                       checkpoint_every=10, log_every=5),
+                       checkpoint_every=10, log_every=5, compile_decoder=False),
     "preview": FineConfig(),
     "paper": FineConfig(losses=LossConfig(w_orient=0.01), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
                         milestones=(40_000, 60_000, 80_000), prior_samples=32, lr=1e-3, render_resolution=512, render_strands=1900, checkpoint_every=5000,

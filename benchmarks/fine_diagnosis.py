@@ -24,18 +24,24 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_info, write_json  # noqa: E402
 
 
+def abs_cos_beta(arr: np.ndarray, grid) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Segment start points p (M, 3), unit directions b (M, 3) and |b . beta(p)| (M,) of (N, L, 3) strands."""
+    p = torch.from_numpy(np.ascontiguousarray(arr[:, :-1]).reshape(-1, 3)).float()
+    b = torch.from_numpy(np.ascontiguousarray(arr[:, 1:] - arr[:, :-1]).reshape(-1, 3)).float()
+    b = b / b.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    with torch.no_grad():
+        return p, b, (b * grid.beta(p)).sum(-1).abs()
+
+
 def strand_stats(path: Path, grid, every: int = 20) -> dict:
     """Share inside f_hair, mean |b . beta| and mean length (m) of the strands in ``path``."""
     from hairlib.io.strands import read_strands
     from hairlib.io.strandset import resample_strands
 
     arr = resample_strands(read_strands(path), 100).as_array()[::every]
-    p = torch.from_numpy(arr[:, :-1].reshape(-1, 3)).float()
-    b = torch.from_numpy((arr[:, 1:] - arr[:, :-1]).reshape(-1, 3)).float()
-    b = b / b.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    p, b, cos = abs_cos_beta(arr, grid)
     with torch.no_grad():
         inside = grid.query(p) < 0
-        cos = (b * grid.beta(p)).sum(-1).abs()
     d = b.reshape(len(arr), -1, 3)
     smooth = (d[:, 1:] * d[:, :-1]).sum(-1).abs().mean()  # 1 = no kinks between consecutive segments
     return {"strands": int(len(arr)), "inside_f_hair": round(float(inside.float().mean()), 3),

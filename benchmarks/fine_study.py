@@ -28,6 +28,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_info  # noqa: E402
+from fine_diagnosis import abs_cos_beta  # noqa: E402
 
 
 def parse_sets(items: list[str]) -> dict:
@@ -51,12 +52,7 @@ def parse_sets(items: list[str]) -> dict:
 
 def beta_alignment(arr: np.ndarray, f_hair, every: int = 20) -> float:
     """Mean |b . beta| of the segment directions of every ``every``-th (N, L, 3) strand."""
-    sub = torch.from_numpy(np.ascontiguousarray(arr[::every])).float()
-    p = sub[:, :-1].reshape(-1, 3)
-    b = (sub[:, 1:] - sub[:, :-1]).reshape(-1, 3)
-    b = b / b.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    with torch.no_grad():
-        return float((b * f_hair.beta(p)).sum(-1).abs().mean())
+    return float(abs_cos_beta(arr[::every], f_hair)[2].mean())
 
 
 def main() -> None:

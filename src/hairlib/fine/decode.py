@@ -135,14 +135,7 @@ class StrandDecoder(nn.Module):
             p.requires_grad_(False)
         self.roots = roots
         self.chunk = int(chunk)
-        self._compiled = None
-        if compile:
-            vae_ = self.vae
-
-            def _decode(z: torch.Tensor) -> torch.Tensor:
-                return vae_.decode_internal(z) / vae_.point_scale
-
-            self._compiled = torch.compile(_decode, dynamic=False)
+        self._compiled = torch.compile(self.vae.decode, dynamic=False) if compile else None
 
     def _decode(self, z: torch.Tensor) -> torch.Tensor:
         """G on one chunk: through ``torch.compile`` while gradients are recorded (the training

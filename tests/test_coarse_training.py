@@ -205,6 +205,13 @@ def test_entry_writes_the_contract(subject, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["steps"] == 12 and m["val_views"] == ["001"] and 0 <= m["hair_iou"] <= 1
     assert json.loads((out / "config.json").read_text())["iterations"] == 12
+    # the export clean-up ran: the bust keeps one component, and no hair or bust is left outside the domain
+    cu = m["cleanup"]
+    assert cu["components"]["bust"]["kept"] == min(1, cu["components"]["bust"]["components"])
+    assert set(cu["outside_domain_voxels"]) == {"hair", "bust"}
+    bust = load_grid(out / "bust_sdf.npz")
+    from scipy import ndimage
+    assert ndimage.label(bust.sdf.numpy() < 0, structure=np.ones((3, 3, 3)))[1] <= 1
     # a second call with the same settings resumes the finished run instead of training again
     out2 = coarse(*cs.dirs(subject), tmp_path / "coarse2", cfg, run_root=tmp_path / "runs")
     assert json.loads((out2 / "metrics.json").read_text())["curve"] == m["curve"]

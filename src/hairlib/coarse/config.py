@@ -138,6 +138,15 @@ class CoarseConfig:
     # ------------------------------------------------------------------ outputs
     export_resolution: int = 128
     """resolution of the exported SDF grids and marching-cubes meshes (the paper: 256)."""
+    export_domain: bool = True
+    """exported grids are empty (f >= one voxel) outside the domain training sees: the unit sphere
+    and, with ``carve``, the visual hull (hairlib.coarse.cleanup). Not part of the training run's key."""
+    min_component_hair: float = 0.01
+    """exported f_hair keeps the connected interior components of at least this fraction of the
+    largest one's volume (0: all); the rest become empty (hairlib.coarse.cleanup). Not part of the
+    training run's key."""
+    min_component_bust: float = 1.0
+    """the same for f_bust (1.0: the largest component only: the bust is one solid)."""
     render_stride: int = 1
     """validation renders every ``render_stride`` pixels."""
     checkpoint_every: int = 100
@@ -183,7 +192,7 @@ class CoarseConfig:
                 bad(key, f"must be > 0, got {getattr(self, key)}")
         if self.inv_s_floor_end < 0:
             bad("inv_s_floor_end", f"must be >= 0, got {self.inv_s_floor_end}")
-        for key in ("lr_final", "refine_until", "dir_start"):
+        for key in ("lr_final", "refine_until", "dir_start", "min_component_hair", "min_component_bust"):
             if not 0 <= getattr(self, key) <= 1:
                 bad(key, f"must be in [0, 1], got {getattr(self, key)}")
         for key in ("w_color", "w_mask", "w_eikonal", "w_head", "w_dir", "w_tv"):

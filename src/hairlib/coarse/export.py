@@ -56,14 +56,49 @@ def marching_cubes_mesh(sdf: np.ndarray, bbox_min: np.ndarray, bbox_max: np.ndar
     return trimesh.Trimesh(v + bbox_min, f[:, ::-1], process=False)
 
 
+def domain_mask(data: CoarseData, cfg: CoarseConfig, res: int) -> np.ndarray:
+    """(res, res, res) bool over [-1, 1]^3 (unit frame, i along x): inside the unit sphere and, with
+    ``cfg.carve``, the visual hull: the points training can query (:func:`hairlib.coarse.trainer.ray_bounds`)."""
+    from .trainer import lookup_bool
+
+    a = torch.linspace(-1, 1, res)
+    X = torch.stack(torch.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
+    inside = X.norm(dim=-1) <= 1.0
+    if cfg.carve:
+        inside &= lookup_bool(data.hull.cpu(), X)
+    return inside.reshape(res, res, res).numpy()
+
+
+def clean_grids(sh: np.ndarray, sb: np.ndarray, data: CoarseData, cfg: CoarseConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Stage I's export clean-up (:mod:`hairlib.coarse.cleanup`) of f_hair, f_bust (res^3, unit frame)."""
+    from .cleanup import keep_components, restrict_to_domain
+
+    margin = 2.0 / (sh.shape[0] - 1)  # one voxel, unit frame
+    info: dict = {}
+    if cfg.export_domain:
+        inside = domain_mask(data, cfg, sh.shape[0])
+        sh, nh = restrict_to_domain(sh, inside, margin)
+        sb, nb = restrict_to_domain(sb, inside, margin)
+        info["outside_domain_voxels"] = {"hair": nh, "bust": nb}
+    sh, ih = keep_components(sh, cfg.min_component_hair, margin)
+    sb, ib = keep_components(sb, cfg.min_component_bust, margin)
+    info["components"] = {"hair": ih, "bust": ib}
+    log.info("coarse: export clean-up: removed %d / %d interior voxels of f_hair (%d of %d components kept), "
+             "%d / %d of f_bust (%d of %d)", ih["removed_voxels"], ih["interior_voxels"], ih["kept"], ih["components"],
+             ib["removed_voxels"], ib["interior_voxels"], ib["kept"], ib["components"])
+    return sh, sb, info
+
+
 def export_fields(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_dir: Path) -> dict:
-    """Write hair_sdf.npz (with ``orientation``), bust_sdf.npz, hair.ply, bust.ply into ``out_dir``."""
+    """Write hair_sdf.npz (with ``orientation``), bust_sdf.npz, hair.ply, bust.ply into ``out_dir``,
+    after the clean-up of :func:`clean_grids`."""
     sh, sb, beta = sample_fields(fields, cfg.export_resolution)
+    sh, sb, cleanup = clean_grids(sh, sb, data, cfg)
     r, c = data.radius, data.centre
     lo, hi = c - r, c + r
     save_grid(out_dir / "hair_sdf.npz", sh * r, lo, hi, orientation=beta)
     save_grid(out_dir / "bust_sdf.npz", sb * r, lo, hi)
-    info = {}
+    info: dict = {"cleanup": cleanup}
     for name, g in (("hair", sh), ("bust", sb)):
         mesh = marching_cubes_mesh(g * r, lo, hi)
         if mesh is None:

@@ -200,3 +200,32 @@ def test_pose_correction_identity_and_rodrigues():
     out = pc(cams)
     ang, dist = pose_errors(out, cams)
     assert float(ang.max()) < 1e-3 and float(dist.max()) < 1e-6
+
+
+def test_head_sdf_grid_is_the_signed_distance_of_a_ball():
+    import trimesh
+
+    from hairlib.coarse.data import head_sdf_grid
+
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.1)
+    ball.vertices += [0.02, 0.0, 0.0]
+    # unit frame: centre (0.02, 0, 0) m, radius 0.2 m -> the ball is the sphere of radius 0.5 at the origin
+    sdf = head_sdf_grid(ball, np.array([0.02, 0.0, 0.0]), 0.2, 21)
+    a = np.linspace(-1, 1, 21)
+    X = np.stack(np.meshgrid(a, a, a, indexing="ij"), -1)
+    exact = np.linalg.norm(X, axis=-1) - 0.5
+    assert sdf.shape == (21, 21, 21) and sdf.dtype == np.float32
+    assert np.abs(sdf - exact).max() < 0.02  # icosphere facets and surface sampling
+    assert (np.sign(sdf) == np.sign(exact))[np.abs(exact) > 0.02].all()
+
+
+def test_grid_fields_init_bust_resamples_the_given_sdf():
+    cfg = PROFILES["test"]
+    f = GridFields(cfg, res=32)
+    src = sphere_grid(33, 0.5)
+    f.init_bust(src)
+    x = torch.tensor([[0.3, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.8, 0.0], [0.2, -0.3, 0.4]])  # away from the tip at 0
+    _, b = f.sdf(x)
+    assert torch.allclose(b, x.norm(dim=-1) - 0.5, atol=0.02)
+    with pytest.raises(ValueError, match="init_bust"):
+        f.init_bust(src[0])

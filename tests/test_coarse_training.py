@@ -158,7 +158,7 @@ def test_camera_refinement_moves_perturbed_poses_towards_the_truth(subject):
     from hairlib.geometry.cameras import CameraBatch
 
     cfg = replace(FAST, refine_cameras=True, refine_until=1.0, w_color=0.0, w_dir=0.0, w_head=0.0, w_eikonal=0.0,
-                  w_tv=0.0, w_mask=1.0, lr_pose=1e-2, images_per_batch=4, rays_per_image=64, iterations=40,
+                  w_tv=0.0, w_tv_bust=0.0, w_mask=1.0, lr_pose=1e-2, images_per_batch=4, rays_per_image=64, iterations=40,
                   warmup=1, lr_final=0.2, n_samples=24, n_importance=16, up_sample_steps=2, cos_anneal=0)
     data = load_coarse_data(*cs.dirs(subject), cfg, CPU)
     truth = data.cams

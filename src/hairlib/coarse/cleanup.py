@@ -7,12 +7,14 @@ surfaces no view constrains. Inside the domain, the hair volume occludes the bus
 bust "floaters" there are invisible to the colour and mask losses too. Both are removed here, on the
 exported grid (the renderer already treats everything outside the domain as empty):
 
-* :func:`restrict_to_domain`: f = max(f, margin) at grid points outside the sphere or the hull;
+* :func:`restrict_to_domain`: f = max(f, margin) at grid points outside the sphere or the hull (f_hair
+  always; f_bust takes its prior there instead, the fitted head mesh's SDF, when it started from it:
+  ``CoarseConfig.bust_init = "head"``, :func:`hairlib.coarse.export.clean_grids`);
 * :func:`keep_components`: of the connected components of {f < 0} (26-connectivity) keep those whose
   voxel count is at least ``min_fraction`` of the largest one (1.0: the largest only); the others get
   f = max(|f|, margin), i.e. they become empty space at about their former depth.
 
-Measured on the 906985b make run's Stage I grids (benchmarks/reports/coarse_cleanup/README.md).
+Measured in benchmarks/reports/coarse_study/README.md.
 """
 
 from __future__ import annotations

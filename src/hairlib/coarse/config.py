@@ -81,8 +81,16 @@ class CoarseConfig:
     """hidden width of the grid backend's colour MLP."""
     colour_layers: int = 2
     """hidden layers of the grid backend's colour MLP."""
+    bust_init: Literal["sphere", "head"] = "head"
+    """initial f_bust of the grid backend: 'head', the signed distance to the fitted head mesh (the
+    mesh L_head pulls f_bust towards; training refines it from the images), or 'sphere' of radius
+    0.9 ``init_radius``. The mlp backend always starts from its geometric initialisation (a sphere)."""
     w_tv: float = 0.01
-    """total-variation smoothness of the SDF grids (grid backend only; not in the paper)."""
+    """total-variation smoothness of the f_hair grid (grid backend only; not in the paper)."""
+    w_tv_bust: float = 1.0
+    """the same for the f_bust grid: a bust is far smoother than hair. Straight subject, preview, with
+    ``bust_init: head``: 0.01 / 0.1 / 1.0 give bust Chamfer 10.4 (7.5 with the head prior outside the
+    domain) / 6.1 / 5.9 mm (benchmarks/reports/coarse_study/README.md)."""
 
     # ------------------------------------------------------------------ mlp backend (the paper)
     mlp_hidden: int = 256
@@ -195,7 +203,7 @@ class CoarseConfig:
         for key in ("lr_final", "refine_until", "dir_start", "min_component_hair", "min_component_bust"):
             if not 0 <= getattr(self, key) <= 1:
                 bad(key, f"must be in [0, 1], got {getattr(self, key)}")
-        for key in ("w_color", "w_mask", "w_eikonal", "w_head", "w_dir", "w_tv"):
+        for key in ("w_color", "w_mask", "w_eikonal", "w_head", "w_dir", "w_tv", "w_tv_bust"):
             if getattr(self, key) < 0:
                 bad(key, f"loss weight must be >= 0, got {getattr(self, key)}")
         if any(h < 0 for h in self.holdout) or len(set(self.holdout)) != len(self.holdout):

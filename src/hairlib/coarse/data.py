@@ -40,6 +40,9 @@ class CoarseData:
         head_pts, head_normals: (K, 3) head-mesh surface samples and unit outward normals.
         head_inside: (M, M, M) bool grid over [-1, 1]^3: inside the head mesh.
         hull: (M', M', M') bool visual hull of the training views' person masks (or all True).
+        head_sdf: (N, N, N) signed distance to the head mesh over [-1, 1]^3 (unit frame, i along x,
+            negative inside) at the first grid resolution, f_bust's initial value (``bust_init:
+            head``, grid backend); None otherwise.
         centre: (3,) metres, radius: metres (unit frame -> world).
         dropped: view name -> reason.
     """
@@ -61,6 +64,7 @@ class CoarseData:
     centre: np.ndarray
     radius: float
     dropped: dict[str, str] = field(default_factory=dict)
+    head_sdf: torch.Tensor | None = None
 
     def to_world(self, x: np.ndarray) -> np.ndarray:
         """(..., 3) unit-frame points -> world metres."""
@@ -136,6 +140,29 @@ def _head_samples(mesh, centre: np.ndarray, radius: float, n: int, res: int, see
     return pts.astype(np.float32), nrm.astype(np.float32), np.asarray(inside).reshape(res, res, res)
 
 
+def head_sdf_grid(mesh, centre: np.ndarray, radius: float, res: int) -> np.ndarray:
+    """(res, res, res) float32 signed distance (unit frame, negative inside) to ``mesh`` (metres) at the
+    points of [-1, 1]^3 (i along x): the distance to the surface (:class:`hairlib.surface.distance.
+    MeshDistance`), signed by ray-parity containment (watertight) or by the nearest face normal."""
+    import trimesh
+
+    from hairlib.surface.distance import MeshDistance
+
+    m = trimesh.Trimesh((np.asarray(mesh.vertices) - centre) / radius, np.asarray(mesh.faces), process=False)
+    a = np.linspace(-1, 1, res)
+    X = np.stack(np.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
+    md = MeshDistance(m, spacing=1.0 / res, k=8)
+    d = md(X)
+    if m.is_watertight:
+        inside = m.contains(X)
+    else:
+        from scipy.spatial import cKDTree
+
+        _, j = cKDTree(m.triangles_center).query(X, workers=1)
+        inside = ((X - m.triangles_center[j]) * m.face_normals[j]).sum(-1) < 0
+    return np.where(inside, -d, d).reshape(res, res, res).astype(np.float32)
+
+
 def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | Path,
                      head_dir: str | Path, cfg: CoarseConfig, device: torch.device) -> CoarseData:
     """Read Stage I's inputs (module docstring). Raises ValueError naming the file or config key."""
@@ -175,6 +202,9 @@ def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_d
     mesh = read_mesh(head_dir / "head.obj")
     mesh.vertices = np.asarray(mesh.vertices) * f
     hp, hn, inside = _head_samples(mesh, centre, radius, cfg.head_samples * 8, cfg.carve_resolution, cfg.seed)
+    head_sdf = None
+    if cfg.backend == "grid" and cfg.bust_init == "head":
+        head_sdf = torch.as_tensor(head_sdf_grid(mesh, centre, radius, int(cfg.grid_res[0])), device=device)
     person = stack("person")
     res = cfg.carve_resolution
     hull = (visual_hull(cams[train], person[train], res, cfg.carve_dilate_px) if cfg.carve
@@ -187,4 +217,4 @@ def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_d
         hair=stack("hair"), bust=stack("bust"), person=person, angle=stack("angle"), conf=stack("conf"),
         head_pts=torch.as_tensor(hp, device=device), head_normals=torch.as_tensor(hn, device=device),
         head_inside=torch.as_tensor(inside, device=device), hull=hull, centre=centre, radius=float(radius),
-        dropped=dropped)
+        dropped=dropped, head_sdf=head_sdf)

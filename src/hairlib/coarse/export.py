@@ -78,7 +78,17 @@ def clean_grids(sh: np.ndarray, sb: np.ndarray, data: CoarseData, cfg: CoarseCon
     if cfg.export_domain:
         inside = domain_mask(data, cfg, sh.shape[0])
         sh, nh = restrict_to_domain(sh, inside, margin)
-        sb, nb = restrict_to_domain(sb, inside, margin)
+        if data.head_sdf is not None:
+            # bust_init "head": where no ray reaches, f_bust is its prior, the fitted head mesh's SDF
+            res = sb.shape[0]
+            prior = torch.nn.functional.interpolate(data.head_sdf.detach().float().cpu()[None, None], size=(res,) * 3,
+                                                    mode="trilinear", align_corners=True)[0, 0].numpy()
+            nb = int((~inside & (sb < 0)).sum())
+            sb = np.where(inside, sb, prior).astype(np.float32)
+            info["bust_outside_domain"] = "head prior"
+        else:
+            sb, nb = restrict_to_domain(sb, inside, margin)
+            info["bust_outside_domain"] = "empty"
         info["outside_domain_voxels"] = {"hair": nh, "bust": nb}
     sh, ih = keep_components(sh, cfg.min_component_hair, margin)
     sb, ib = keep_components(sb, cfg.min_component_bust, margin)

@@ -73,6 +73,18 @@ class GridFields(CoarseFields):
         return int(self.sdf_hair.shape[0])
 
     @torch.no_grad()
+    def init_bust(self, sdf: torch.Tensor) -> None:
+        """Start f_bust from ``sdf`` (N, N, N) over [-1, 1]^3, unit frame (e.g. :attr:`CoarseData.head_sdf`),
+        resampled trilinearly to the current resolution."""
+        if sdf.dim() != 3:
+            raise ValueError(f"GridFields.init_bust: expected an (N, N, N) grid, got {tuple(sdf.shape)}")
+        r = self.resolution
+        new = sdf.to(self.sdf_bust) if tuple(sdf.shape) == (r, r, r) else F.interpolate(
+            sdf.to(self.sdf_bust)[None, None], size=(r, r, r), mode="trilinear", align_corners=True)[0, 0]
+        self.sdf_bust.copy_(new)
+        self._vol = self._sdf2 = self._feat = None
+
+    @torch.no_grad()
     def set_resolution(self, res: int) -> bool:
         """Resample both SDF grids to ``res``^3 (trilinear); returns whether anything changed
         (then the optimiser must be rebuilt: the parameters are new tensors)."""
@@ -122,14 +134,15 @@ class GridFields(CoarseFields):
         return torch.sigmoid(self.colour_net(inp))
 
     def regularisers(self) -> dict[str, torch.Tensor]:
-        """``tv``: mean squared change of the finite-difference normal between neighbouring voxels
-        (curvature smoothness of both SDF grids)."""
+        """``tv_hair``, ``tv_bust``: mean squared change of the finite-difference normal between
+        neighbouring voxels (curvature smoothness) of each SDF grid; ``tv``: their sum."""
         vol = self._vols()[0]
-        tv = 0.0
-        for g in (vol[1:4], vol[5:8]):
-            tv = tv + sum(((g.narrow(a + 1, 1, g.shape[a + 1] - 1) - g.narrow(a + 1, 0, g.shape[a + 1] - 1)) ** 2).mean()
-                          for a in range(3))
-        return {"tv": tv}
+        out = {}
+        for name, g in (("tv_hair", vol[1:4]), ("tv_bust", vol[5:8])):
+            out[name] = sum(((g.narrow(a + 1, 1, g.shape[a + 1] - 1) - g.narrow(a + 1, 0, g.shape[a + 1] - 1)) ** 2).mean()
+                            for a in range(3))
+        out["tv"] = out["tv_hair"] + out["tv_bust"]
+        return out
 
     def param_groups(self, lr: float, lr_grid: float) -> list[dict]:
         grids = [self.sdf_hair, self.sdf_bust, self.feat_hair, self.feat_bust]

@@ -63,6 +63,10 @@ class CoarseTrainer:
         self.run_dir = Path(run_dir)
         torch.manual_seed(cfg.seed)
         self.fields = build_fields(cfg).to(device)
+        if cfg.backend == "grid" and cfg.bust_init == "head":
+            if data.head_sdf is None:
+                raise ValueError("coarse: bust_init 'head' needs CoarseData.head_sdf (load_coarse_data builds it)")
+            self.fields.init_bust(data.head_sdf)  # type: ignore[operator]
         self.pose = PoseCorrection(len(data.cams)).to(device)
         self.model = nn.ModuleDict({"fields": self.fields, "pose": self.pose})
         self.gen = torch.Generator(device=device)
@@ -152,9 +156,12 @@ class CoarseTrainer:
         L["eikonal"] = eikonal_loss(out["grad_hair"], out["grad_bust"], gb)
         L["dir"] = self._dir_loss(cams, vi, ii, jj, o[hit], dirs[hit], near[hit], far[hit]) \
             if step >= int(cfg.dir_start * cfg.iterations) else torch.zeros((), device=self.device)
-        L["tv"] = self.fields.regularisers().get("tv", torch.zeros((), device=self.device))
+        reg = self.fields.regularisers()
+        zero = torch.zeros((), device=self.device)
+        L["tv"] = reg.get("tv", zero)
         L["total"] = (cfg.w_color * L["color"] + cfg.w_mask * L["mask"] + cfg.w_eikonal * L["eikonal"]
-                      + cfg.w_head * L["head"] + cfg.w_dir * L["dir"] + cfg.w_tv * L["tv"])
+                      + cfg.w_head * L["head"] + cfg.w_dir * L["dir"] + cfg.w_tv * reg.get("tv_hair", zero)
+                      + cfg.w_tv_bust * reg.get("tv_bust", zero))
         return {k: L[k] for k in LOSS_TERMS}
 
     def _dir_loss(self, cams, vi, ii, jj, o, dirs, near, far) -> torch.Tensor:

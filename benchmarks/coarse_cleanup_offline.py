@@ -1,0 +1,63 @@
+"""The connected-component clean-up (hairlib.coarse.cleanup.keep_components) applied to a finished run's
+Stage I grids, re-scored with the workflow's visible_surface + coarse_metrics: what the clean-up alone
+changes, training untouched (the domain restriction needs the training data and is not applied here).
+
+    .venv/bin/python benchmarks/coarse_cleanup_offline.py /work/run2/results/synth_curly_short \
+        /work/exp/cc/curly [--hair-fraction 0.01] [--bust-fraction 1.0]
+
+Writes OUT/{coarse,surface,eval}/ and OUT/study.json (the before / after metrics rows).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _report import machine_info  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("subject_dir", type=Path, help="results/<subject> of a finished run")
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--hair-fraction", type=float, default=0.01)
+    ap.add_argument("--bust-fraction", type=float, default=1.0)
+    a = ap.parse_args()
+
+    from hairlib.coarse.cleanup import keep_components
+    from hairlib.pipeline.surface import coarse_metrics, visible_surface
+
+    R = a.subject_dir
+    subject = R.name
+    if a.out.exists():
+        shutil.rmtree(a.out)
+    shutil.copytree(R / "coarse", a.out / "coarse")
+    counts = {}
+    for name, frac in (("hair", a.hair_fraction), ("bust", a.bust_fraction)):
+        f = a.out / "coarse" / f"{name}_sdf.npz"
+        z = dict(np.load(f))
+        h = float((z["bbox_max"] - z["bbox_min"]).max() / (z["sdf"].shape[0] - 1))
+        z["sdf"], counts[name] = keep_components(z["sdf"], frac, h)
+        np.savez_compressed(f, **z)
+    visible_surface(a.out / "coarse", R / "scene", R / "head", a.out / "surface",
+                    json.loads((R / "surface" / "config.json").read_text()))
+    coarse_metrics(a.out / "coarse", a.out / "surface", R / "scene", R / "orientation", a.out / "eval" / "metrics.json",
+                   subject)
+    details = json.loads((a.out / "eval" / "metrics_details.json").read_text())
+    report = {"subject": subject, "source": str(R), "components": counts,
+              "before": json.loads((R / "eval" / "coarse" / "metrics.json").read_text()),
+              "after": json.loads((a.out / "eval" / "metrics.json").read_text()),
+              "chamfer_terms_mm_after": {k: details[k] for k in ("gt_to_pred_mm", "pred_to_gt_mm")},
+              "machine": machine_info(), "command": "python benchmarks/coarse_cleanup_offline.py " + " ".join(sys.argv[1:])}
+    (a.out / "study.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps({"before": report["before"], "after": report["after"]}))
+
+
+if __name__ == "__main__":
+    main()

@@ -5,6 +5,10 @@ changes, training untouched (the domain restriction needs the training data and 
     .venv/bin/python benchmarks/coarse_cleanup_offline.py /work/run2/results/synth_curly_short \
         /work/exp/cc/curly [--hair-fraction 0.01] [--bust-fraction 1.0]
 
+``--hair-offset-mm d`` also moves f_hair's surface out by d (f - d) after the clean-up: the trade-off
+between coverage (GT strand points inside f_hair or within 2 mm of it) and the surface figures.
+``--skip-components`` leaves the components alone (to score an offset on grids already cleaned).
+
 Writes OUT/{coarse,surface,eval}/ and OUT/study.json (the before / after metrics rows).
 """
 
@@ -28,6 +32,10 @@ def main() -> None:
     ap.add_argument("out", type=Path)
     ap.add_argument("--hair-fraction", type=float, default=0.01)
     ap.add_argument("--bust-fraction", type=float, default=1.0)
+    ap.add_argument("--hair-offset-mm", type=float, default=0.0)
+    ap.add_argument("--skip-components", action="store_true")
+    ap.add_argument("--before", type=Path, default=None,
+                    help="metrics.json to report as 'before' (default: SUBJECT_DIR/eval/coarse/metrics.json)")
     a = ap.parse_args()
 
     from hairlib.coarse.cleanup import keep_components
@@ -37,13 +45,16 @@ def main() -> None:
     subject = R.name
     if a.out.exists():
         shutil.rmtree(a.out)
-    shutil.copytree(R / "coarse", a.out / "coarse")
+    shutil.copytree(R / "coarse", a.out / "coarse", symlinks=False)
     counts = {}
     for name, frac in (("hair", a.hair_fraction), ("bust", a.bust_fraction)):
         f = a.out / "coarse" / f"{name}_sdf.npz"
         z = dict(np.load(f))
         h = float((z["bbox_max"] - z["bbox_min"]).max() / (z["sdf"].shape[0] - 1))
-        z["sdf"], counts[name] = keep_components(z["sdf"], frac, h)
+        if not a.skip_components:
+            z["sdf"], counts[name] = keep_components(z["sdf"], frac, h)
+        if name == "hair" and a.hair_offset_mm:
+            z["sdf"] = (z["sdf"] - a.hair_offset_mm * 1e-3).astype(np.float32)
         np.savez_compressed(f, **z)
     visible_surface(a.out / "coarse", R / "scene", R / "head", a.out / "surface",
                     json.loads((R / "surface" / "config.json").read_text()))
@@ -51,7 +62,8 @@ def main() -> None:
                    subject)
     details = json.loads((a.out / "eval" / "metrics_details.json").read_text())
     report = {"subject": subject, "source": str(R), "components": counts,
-              "before": json.loads((R / "eval" / "coarse" / "metrics.json").read_text()),
+              "hair_offset_mm": a.hair_offset_mm,
+              "before": json.loads((a.before or R / "eval" / "coarse" / "metrics.json").read_text()),
               "after": json.loads((a.out / "eval" / "metrics.json").read_text()),
               "chamfer_terms_mm_after": {k: details[k] for k in ("gt_to_pred_mm", "pred_to_gt_mm")},
               "machine": machine_info(), "command": "python benchmarks/coarse_cleanup_offline.py " + " ".join(sys.argv[1:])}

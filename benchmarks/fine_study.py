@@ -55,6 +55,43 @@ def beta_alignment(arr: np.ndarray, f_hair, every: int = 20) -> float:
     return float(abs_cos_beta(arr[::every], f_hair)[2].mean())
 
 
+def score_row(strands, gt, subject: str, method: str) -> dict:
+    """F / precision / recall at 2/20, 3/30, 4/40 of ``strands`` against ``gt`` (StrandSets), as the
+    workflow's ``evaluate_strands`` scores them (100 points a strand, a seeded 10k-strand subset a side)."""
+    from hairlib.metrics.config import StrandMetricConfig
+    from hairlib.metrics.strands import evaluate_strands
+
+    df = evaluate_strands(strands, gt, subject, method, StrandMetricConfig(max_strands=10000, num_points=100))
+    row: dict = {}
+    for r in df.itertuples():
+        tag = f"{r.d_mm:g}/{r.a_deg:g}"
+        row[f"F_{tag}"], row[f"P_{tag}"], row[f"R_{tag}"] = (round(float(r.fscore), 2), round(float(r.precision), 2),
+                                                           round(float(r.recall), 2))
+    return row
+
+
+def baseline_row(a, cfg, overrides: dict) -> None:
+    """A baseline (prior_sample, field_trace) through the rule's entry function, scored once."""
+    from hairlib.io.strands import read_strands
+    from hairlib.pipeline.evaluate import find_gt_strands
+    from hairlib.pipeline.fine import fine
+    from hairlib.stage_config import config_dict
+
+    R = a.results / a.subject
+    t0 = time.perf_counter()
+    out = fine(R / "scene", R / "coarse", R / "surface", R / "head", a.results / "prior" / "strand_vae.pt",
+               a.results / "prior" / "diffusion.pt", a.out / "baseline", method=a.method, cfg=cfg, device="cpu",
+               masks_dir=R / "masks", threads=a.threads)
+    row = {"step": 0, "fit_seconds": round(time.perf_counter() - t0, 1),
+           **score_row(read_strands(Path(out) / "strands.hair"), read_strands(find_gt_strands(R / "scene")),
+                       a.subject, a.method)}
+    report = {"subject": a.subject, "method": a.method, "overrides": overrides, "results": str(a.results),
+              "config": config_dict(cfg), "machine": machine_info(), "rows": [row],
+              "command": "python benchmarks/fine_study.py " + " ".join(sys.argv[1:])}
+    (a.out / "study.json").write_text(json.dumps(report, indent=2) + "\n")
+    print(json.dumps(row), flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("subject")
@@ -70,7 +107,7 @@ def main() -> None:
     a = ap.parse_args()
 
     from hairlib.coarse.grids import load_grid
-    from hairlib.fine.config import PROFILES, method_config
+    from hairlib.fine.config import BASELINES, PROFILES, method_config
     from hairlib.fine.decode import load_fitted_head
     from hairlib.fine.export import decode_texture_strands, texel_roots, trim_inside_bust
     from hairlib.fine.trainer import train_fine
@@ -78,8 +115,6 @@ def main() -> None:
     from hairlib.head import scene_to_metres
     from hairlib.io.scene import load_scene
     from hairlib.io.strands import read_strands, write_strands
-    from hairlib.metrics.config import StrandMetricConfig
-    from hairlib.metrics.strands import evaluate_strands
     from hairlib.pipeline.common import setup_logging
     from hairlib.pipeline.evaluate import find_gt_strands
     from hairlib.pipeline.fine import build_inputs
@@ -92,6 +127,9 @@ def main() -> None:
     a.out.mkdir(parents=True, exist_ok=True)
     setup_logging(str(a.out) + ".log")
     overrides = parse_sets(a.sets)
+    if a.method in BASELINES:  # no fit: the rule's own entry builds the strands, scored once
+        baseline_row(a, override(PROFILES["preview"], overrides, "fine"), overrides)
+        return
     cfg = method_config(override(PROFILES["preview"], overrides, "fine"), a.method)
     if a.eval_every % cfg.checkpoint_every:
         raise SystemExit(f"--eval-every {a.eval_every} must be a multiple of fine.checkpoint_every {cfg.checkpoint_every}")
@@ -108,7 +146,6 @@ def main() -> None:
                                    f, unit, "cpu")
     ex_roots = texel_roots(head, verts, cfg.texture_resolution)
     gt = read_strands(find_gt_strands(R / "scene"))
-    mcfg = StrandMetricConfig(max_strands=10000, num_points=100)
     rows: list[dict] = []
     report = {"subject": a.subject, "method": a.method, "overrides": overrides, "results": str(a.results),
               "config": config_dict(cfg), "machine": machine_info(), "rows": rows,
@@ -126,14 +163,9 @@ def main() -> None:
             Zg, _ = model.textures()
             arr = decode_texture_strands(Zg, decoder, ex_roots, cfg.export_strands, cfg.seed).cpu().numpy()
         strands = trim_inside_bust(arr, f_bust, cfg.bust_trim_depth)
-        df = evaluate_strands(strands, gt, a.subject, a.method, mcfg)
         row = {"step": stop, "fit_seconds": round(fit_s, 1), "final_terms": summary["final"],
                "strand_length_m": round(float(np.linalg.norm(arr[:, 1:] - arr[:, :-1], axis=-1).sum(1).mean()), 4),
-               "abs_cos_beta": round(beta_alignment(arr, f_hair), 3)}
-        for r in df.itertuples():
-            tag = f"{r.d_mm:g}/{r.a_deg:g}"
-            row[f"F_{tag}"], row[f"P_{tag}"], row[f"R_{tag}"] = (round(float(r.fscore), 2), round(float(r.precision), 2),
-                                                               round(float(r.recall), 2))
+               "abs_cos_beta": round(beta_alignment(arr, f_hair), 3), **score_row(strands, gt, a.subject, a.method)}
         rows.append(row)
         print(json.dumps(row), flush=True)
         (a.out / "study.json").write_text(json.dumps(report, indent=2) + "\n")

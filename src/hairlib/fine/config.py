@@ -45,7 +45,11 @@ class LossConfig:
     w_silhouette: float = 1e-5
     """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
     w_rgb: float = 1e-3
-    w_prior: float = 1e-3
+    w_prior: float = 1e-4
+    """1e-3 in the supplement (the ``paper`` profile). Our preview prior's samples are 0.76 of the
+    training hairstyles' length (benchmarks/reports/prior_realism.md), and at 1e-3 L_prior pulls the fit
+    toward them. On this session's Stage I, F(3/30) was straight 47.3 at 1e-3, 55.4 at 1e-4 and 63.3
+    without the prior; curly 29.1 / 27.6 / 26.3 (benchmarks/reports/fine_ablation/)."""
     w_length: float = 1.0
 
 
@@ -155,7 +159,7 @@ PROFILES = {
                        chamfer_points=1000, prior_samples=2, render_resolution=48, render_strands=100, export_strands=1000,
                        checkpoint_every=10, log_every=5, compile_decoder=False),
     "preview": FineConfig(),
-    "paper": FineConfig(losses=LossConfig(w_orient=0.01), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
+    "paper": FineConfig(losses=LossConfig(w_orient=0.01, w_prior=1e-3), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
                         milestones=(40_000, 60_000, 80_000), prior_samples=32, lr=1e-3, render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }

@@ -41,7 +41,9 @@ class LossConfig:
     """0.01 in the supplement (the ``paper`` profile). Preview fits 500 iterations, not 100k, and at 0.01
     L_orient loses to the other terms: the straight subject's F(3/30) was 28.2 at 0.01 and 34.4 at 0.1
     (the curly one 33.4 and 30.3; its Stage I beta is 59 deg off, benchmarks/reports/fine_study/).
-    With L_len as well: 56.9 straight, 27.2 curly (benchmarks/reports/make_run_preview_906985b/)."""
+    With L_len as well: 56.9 straight, 27.2 curly (benchmarks/reports/make_run_preview_906985b/). On the
+    Stage I of 28bf883 with w_prior 1e-4: straight 55.4 at 0.1 and 21.4 at 0.01, curly 27.6 and 34.2
+    (benchmarks/reports/fine_ablation/): the weight should follow Stage I's beta reliability (not built)."""
     w_silhouette: float = 1e-5
     """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
     w_rgb: float = 1e-3

@@ -6,8 +6,8 @@ VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 CORES ?= all
 PROFILE_ARGS ?=
-# GPU job slots (workflow/profiles/default/config.yaml): the CUDA devices torch sees, at least 1
-GPUS ?= $(shell $(VENV)/bin/python -c "import hairlib.device as d; print(max(1, d.gpu_count()))" 2>/dev/null || echo 1)
+# GPU job slots (workflow/profiles/default/config.yaml): the CUDA devices torch sees; without CUDA the CPU count
+GPUS ?= $(shell $(VENV)/bin/python -c "import hairlib.device as d; print(d.gpu_slots())" 2>/dev/null || echo 1)
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 

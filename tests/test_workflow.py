@@ -101,3 +101,22 @@ def test_dry_run_lists_the_dag(tmp_path: Path) -> None:
     out = _run(tmp_path, "-n").stdout
     for rule in ("synthetic_subject", "orientation", "landmarks", "head", "masks", "strand_dataset", "strand_vae", "hairstyle_textures", "diffusion_prior", "baseline", "evaluate_strands", "tables"):
         assert rule in out
+
+
+def test_training_rules_take_their_threads_from_the_config(tmp_path: Path) -> None:
+    """threads.<rule> (default 1, capped at --cores), and a bad key stops before any job."""
+    cfg = {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}], "threads": {"strand_vae": 2, "fine": 8}}
+    _write_config(tmp_path, cfg)
+    out = _run(tmp_path, "-n", "-p", "--forceall", "results/s1/fine/fine/strands.hair").stdout
+    blocks = {b.split("\n", 1)[0].strip(): b for b in out.split("rule ")[1:]}
+
+    def threads(rule: str) -> int:
+        lines = [ln for ln in blocks[rule + ":"].splitlines() if ln.strip().startswith("threads:")]
+        return int(lines[0].split(":")[1]) if lines else 1  # snakemake prints threads above 1 only
+
+    assert threads("strand_vae") == 2 and threads("fine") == 2  # 8 capped at --cores 2
+    assert threads("diffusion_prior") == 1 and threads("coarse") == 1
+    cfg["threads"] = {"stage_two": 2}
+    _write_config(tmp_path, cfg)
+    p = _run(tmp_path, "-n", check=False)
+    assert p.returncode != 0 and "stage_two" in p.stdout + p.stderr

@@ -101,3 +101,14 @@ def gpu_count() -> int:
     except ImportError:
         return 0
     return torch.cuda.device_count() if torch.cuda.is_available() else 0
+
+
+def gpu_slots() -> int:
+    """The workflow's ``gpu`` resource (``make run`` passes ``--resources gpu=<this>``): the CUDA
+    devices torch sees, so that GPU jobs do not share a card; without CUDA, the CPU count, so that
+    the resource does not serialise CPU jobs and each rule's ``threads`` alone decides how many run
+    at once (two 1-thread Stage I or Stage II jobs side by side on a 2-core machine)."""
+    import os
+
+    n = gpu_count()
+    return n if n > 0 else max(1, os.cpu_count() or 1)

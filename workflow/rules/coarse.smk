@@ -19,7 +19,7 @@ rule coarse:
         "logs/coarse/{subject}.log",
     benchmark:
         "results/benchmarks/coarse/{subject}.tsv"
-    threads: min(2, workflow.cores)
+    threads: rule_threads("coarse")
     resources:
         mem_mb=6000,
         runtime=30,

@@ -67,6 +67,11 @@ def stage_params(stage, overrides=None, key=None):
 EVAL = stage_params("evaluation", {k: v for k, v in config["evaluation"].items() if k != "fine_methods"})
 
 
+def rule_threads(rule_name):
+    """``threads`` of a training rule: config key threads.<rule_name> (default 1), capped at --cores."""
+    return max(1, min(int(config.get("threads", {}).get(rule_name, 1)), workflow.cores))
+
+
 def ids_of_kind(*kinds):
     return [sid for sid, s in SUBJECTS.items() if s["kind"] in kinds]
 

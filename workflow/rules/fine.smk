@@ -29,7 +29,7 @@ rule fine:
         "results/benchmarks/fine/{subject}_{method}.tsv"
     wildcard_constraints:
         method=wildcard_regex(FINE_METHODS),
-    threads: min(2, workflow.cores)
+    threads: rule_threads("fine")
     resources:
         mem_mb=8000,
         gpu=1,

@@ -13,7 +13,7 @@ rule strand_dataset:
         "logs/strand_dataset/prior.log",
     benchmark:
         "results/benchmarks/strand_dataset/prior.tsv"
-    threads: workflow.cores
+    threads: rule_threads("strand_dataset")
     resources:
         mem_mb=4000,
         runtime=60,  # minutes, the time limit asked of a cluster
@@ -34,7 +34,7 @@ rule strand_vae:
         "logs/strand_vae/prior.log",
     benchmark:
         "results/benchmarks/strand_vae/prior.tsv"
-    threads: workflow.cores
+    threads: rule_threads("strand_vae")
     resources:
         mem_mb=6000,
         runtime=720,  # minutes, the time limit asked of a cluster
@@ -56,7 +56,7 @@ rule hairstyle_textures:
         "logs/hairstyle_textures/prior.log",
     benchmark:
         "results/benchmarks/hairstyle_textures/prior.tsv"
-    threads: workflow.cores
+    threads: rule_threads("hairstyle_textures")
     resources:
         mem_mb=6000,
         runtime=120,  # minutes, the time limit asked of a cluster
@@ -79,7 +79,7 @@ rule diffusion_prior:
         "logs/diffusion_prior/prior.log",
     benchmark:
         "results/benchmarks/diffusion_prior/prior.tsv"
-    threads: workflow.cores
+    threads: rule_threads("diffusion_prior")
     resources:
         mem_mb=8000,
         runtime=720,  # minutes, the time limit asked of a cluster

@@ -23,6 +23,20 @@ properties:
     type: string
     pattern: "^(auto|cpu|mps|cuda(:[0-9]+)?)$"
     default: auto
+  threads:
+    description: >
+      Torch CPU threads per job of the training rules (keys strand_dataset, strand_vae,
+      hairstyle_textures, diffusion_prior, coarse, fine; capped at --cores). On the project's 2-core
+      host one thread trained faster than two, alone on the machine (strand VAE 26.4 against 20.2
+      it/s, diffusion prior 1.38 against 1.21 it/s: benchmarks/reports/threads/), and two 1-thread jobs
+      run side by side. Raise them on a larger machine, e.g. {strand_vae: 8, diffusion_prior: 8}.
+    type: object
+    additionalProperties:
+      type: integer
+      minimum: 1
+    propertyNames:
+      enum: [strand_dataset, strand_vae, hairstyle_textures, diffusion_prior, coarse, fine]
+    default: {}
   seed:
     description: Global seed added to every per-subject seed that a stage derives.
     type: integer
@@ -225,7 +239,8 @@ properties:
           description: >
             Stage II (rule fine, issue #16) overrides for this subject: keys of
             hairlib.fine.config.FineConfig (iterations, strands_per_iter, texture_resolution,
-            losses: {vol, chm, orient, silhouette, rgb, prior, w_*}, mask_source: input | refined (the
+            losses: {vol, chm, orient, silhouette, rgb, prior, w_*, orient_scale: fixed | reliability
+            (w_orient scaled by Stage I's L_dir), orient_rho_full}, mask_source: input | refined (the
             render loss's hair masks: rule masks, or Stage I's coarse/masks_refined), ...); sizes default to the profile.
           type: object
         video:

@@ -14,6 +14,7 @@ from typing import Literal
 
 RenderMode = Literal["soft", "hard"]
 MaskSource = Literal["input", "refined"]
+OrientScale = Literal["fixed", "reliability"]
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,13 @@ class LossConfig:
     (the curly one 33.4 and 30.3; its Stage I beta is 59 deg off, benchmarks/reports/fine_study/).
     With L_len as well: 56.9 straight, 27.2 curly (benchmarks/reports/make_run_preview_906985b/). On the
     Stage I of 28bf883 with w_prior 1e-4: straight 55.4 at 0.1 and 21.4 at 0.01, curly 27.6 and 34.2
-    (benchmarks/reports/fine_ablation/): the weight should follow Stage I's beta reliability (not built)."""
+    (benchmarks/reports/fine_ablation/). ``orient_scale`` scales it by Stage I's beta reliability."""
+    orient_scale: OrientScale = "reliability"
+    """'fixed': w_orient as given (the ``paper`` profile). 'reliability': w_orient x min(1, rho /
+    orient_rho_full), rho = 1 - (Stage I's final L_dir) / (pi/4), read from ``coarse/metrics.json``
+    (hairlib.fine.reliability); a Stage I without an L_dir curve (the oracle) keeps w_orient."""
+    orient_rho_full: float = 0.3
+    """the reliability rho that earns the full w_orient (our straight subject: 0.31-0.39; curly 0.03-0.11)."""
     w_silhouette: float = 1e-5
     """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
     w_rgb: float = 1e-3
@@ -151,6 +158,10 @@ class FineConfig:
             raise ValueError(f"config key 'fine.max_length_factor': {self.max_length_factor} must be > 0")
         if not 0 < self.extent_quantile <= 1:
             raise ValueError(f"config key 'fine.extent_quantile': {self.extent_quantile} must lie in (0, 1]")
+        if self.losses.orient_scale not in ("fixed", "reliability"):
+            raise ValueError(f"config key 'fine.losses.orient_scale': {self.losses.orient_scale!r} must be 'fixed' or 'reliability'")
+        if self.losses.orient_rho_full <= 0:
+            raise ValueError(f"config key 'fine.losses.orient_rho_full': {self.losses.orient_rho_full} must be > 0")
         if self.strands_per_iter > self.num_roots:
             raise ValueError(f"config key 'fine.strands_per_iter': {self.strands_per_iter} > num_roots {self.num_roots}")
 
@@ -161,7 +172,7 @@ PROFILES = {
                        chamfer_points=1000, prior_samples=2, render_resolution=48, render_strands=100, export_strands=1000,
                        checkpoint_every=10, log_every=5, compile_decoder=False),
     "preview": FineConfig(),
-    "paper": FineConfig(losses=LossConfig(w_orient=0.01, w_prior=1e-3), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
+    "paper": FineConfig(losses=LossConfig(w_orient=0.01, w_prior=1e-3, orient_scale="fixed"), unet_width=32, unet_levels=4, unet_input_resolution=256, iterations=100_000,
                         milestones=(40_000, 60_000, 80_000), prior_samples=32, lr=1e-3, render_resolution=512, render_strands=1900, checkpoint_every=5000,
                         log_every=100, strand_width=0.001),
 }

@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
+import math
 import shutil
 import tempfile
 import time
@@ -103,6 +105,30 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
     return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules, max_length), decoder
 
 
+def _orient_weight(cfg, method: str, coarse_dir: Path):
+    """``cfg`` with w_orient scaled by Stage I's beta reliability (``cfg.losses.orient_scale``), and a
+    record of what was read (hairlib.fine.reliability). Baselines and fits without L_orient: unchanged."""
+    from ..fine.config import BASELINES
+    from ..fine.reliability import orientation_reliability, read_coarse_metrics, scaled_orient_weight
+
+    L = cfg.losses
+    info: dict = {"orient_scale": L.orient_scale, "w_orient_config": L.w_orient, "w_orient": L.w_orient}
+    if method in BASELINES or not L.orient or L.orient_scale == "fixed":
+        return cfg, info
+    rho, read = orientation_reliability(read_coarse_metrics(coarse_dir))
+    info.update(read, rho=rho)
+    if rho is None:
+        log.warning("fine: %s has no L_dir curve (backend %r): w_orient kept at %g", coarse_dir / "metrics.json",
+                    read_coarse_metrics(coarse_dir).get("backend"), L.w_orient)
+        return cfg, info
+    w = scaled_orient_weight(L.w_orient, rho, L.orient_rho_full)
+    info["w_orient"] = w
+    log.info("fine: Stage I's L_dir %.3f rad (chance %.3f): beta reliability %.3f -> w_orient %g (configured %g)",
+             read["mean_dir_rad"], math.pi / 4, rho, w, L.w_orient)
+    # the resolved config reproduces the run as is: the scaled weight, fixed
+    return dataclasses.replace(cfg, losses=dataclasses.replace(L, w_orient=w, orient_scale="fixed")), info
+
+
 def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path, head_dir: str | Path,
          vae_pt: str | Path, diffusion_pt: str | Path | None, out_dir: str | Path, *, method: str, cfg=None,
          profile: str = "preview", device: str = "auto", masks_dir: str | Path | None = None,
@@ -133,6 +159,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
 
     t0 = time.perf_counter()
     cfg = method_config(cfg if cfg is not None else PROFILES[profile], method)
+    cfg, orient_info = _orient_weight(cfg, method, Path(coarse_dir))
     dev = resolve_device(device)
     if threads is not None:
         torch.set_num_threads(max(1, int(threads)))
@@ -207,6 +234,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
         _preview(tmp / "renders" / "strands_on_views.png", strands, scene)
         write_config(cfg, tmp / "config.json")
         metrics = {"method": method, "unit_m": unit, "device": str(dev), "mask_source": cfg.mask_source,
+                   "orient_weight": orient_info,
                    "training": summary, "strands": stats,
                    "seconds": round(time.perf_counter() - t0, 2)}
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")

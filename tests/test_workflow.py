@@ -116,6 +116,7 @@ def test_training_rules_take_their_threads_from_the_config(tmp_path: Path) -> No
 
     assert threads("strand_vae") == 2 and threads("fine") == 2  # 8 capped at --cores 2
     assert threads("diffusion_prior") == 1 and threads("coarse") == 1
+    assert threads("orientation") == 1 and threads("head") == 1  # half of --cores 2
     cfg["threads"] = {"stage_two": 2}
     _write_config(tmp_path, cfg)
     p = _run(tmp_path, "-n", check=False)

@@ -67,9 +67,20 @@ def stage_params(stage, overrides=None, key=None):
 EVAL = stage_params("evaluation", {k: v for k, v in config["evaluation"].items() if k != "fine_methods"})
 
 
-def rule_threads(rule_name):
-    """``threads`` of a training rule: config key threads.<rule_name> (default 1), capped at --cores."""
-    return max(1, min(int(config.get("threads", {}).get(rule_name, 1)), workflow.cores))
+#: threads of the per-subject preprocessing rules by default: half the cores, so that on a 2-core
+#: machine they run beside the one-thread prior chain instead of waiting for a gap in it
+HALF_CORES = max(1, workflow.cores // 2)
+
+#: scheduling priorities: the synthetic renders (all cores) first, then the prior chain, the
+#: longest path of the DAG (strand_dataset -> strand_vae -> hairstyle_textures -> diffusion_prior -> fine),
+#: which carries PRIORITY_PRIOR too
+PRIORITY_RENDER = 20
+PRIORITY_PRIOR = 10
+
+
+def rule_threads(rule_name, default=1):
+    """``threads`` of a rule: config key threads.<rule_name> (else ``default``), capped at --cores."""
+    return max(1, min(int(config.get("threads", {}).get(rule_name, default)), workflow.cores))
 
 
 def ids_of_kind(*kinds):

@@ -37,7 +37,7 @@ rule evaluate_strands:
         "logs/evaluate_strands/{subject}_{method}.log",
     benchmark:
         "results/benchmarks/evaluate_strands/{subject}_{method}.tsv"
-    threads: workflow.cores
+    threads: rule_threads("evaluate_strands", HALF_CORES)
     resources:
         mem_mb=8000,
         runtime=60,  # minutes, the time limit asked of a cluster

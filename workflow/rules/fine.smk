@@ -29,6 +29,7 @@ rule fine:
         "results/benchmarks/fine/{subject}_{method}.tsv"
     wildcard_constraints:
         method=wildcard_regex(FINE_METHODS),
+    priority: PRIORITY_PRIOR
     threads: rule_threads("fine")
     resources:
         mem_mb=8000,

@@ -15,7 +15,7 @@ rule orientation:
         "logs/orientation/{subject}.log",
     benchmark:
         "results/benchmarks/orientation/{subject}.tsv"
-    threads: workflow.cores
+    threads: rule_threads("orientation", HALF_CORES)
     resources:
         mem_mb=4000,
         runtime=30,  # minutes, the time limit asked of a cluster
@@ -57,7 +57,7 @@ rule head:
         "logs/head/{subject}.log",
     benchmark:
         "results/benchmarks/head/{subject}.tsv"
-    threads: workflow.cores
+    threads: rule_threads("head", HALF_CORES)
     resources:
         mem_mb=4000,
         runtime=30,  # minutes, the time limit asked of a cluster

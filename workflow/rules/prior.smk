@@ -13,6 +13,7 @@ rule strand_dataset:
         "logs/strand_dataset/prior.log",
     benchmark:
         "results/benchmarks/strand_dataset/prior.tsv"
+    priority: PRIORITY_PRIOR
     threads: rule_threads("strand_dataset")
     resources:
         mem_mb=4000,
@@ -34,6 +35,7 @@ rule strand_vae:
         "logs/strand_vae/prior.log",
     benchmark:
         "results/benchmarks/strand_vae/prior.tsv"
+    priority: PRIORITY_PRIOR
     threads: rule_threads("strand_vae")
     resources:
         mem_mb=6000,
@@ -56,6 +58,7 @@ rule hairstyle_textures:
         "logs/hairstyle_textures/prior.log",
     benchmark:
         "results/benchmarks/hairstyle_textures/prior.tsv"
+    priority: PRIORITY_PRIOR
     threads: rule_threads("hairstyle_textures")
     resources:
         mem_mb=6000,
@@ -79,6 +82,7 @@ rule diffusion_prior:
         "logs/diffusion_prior/prior.log",
     benchmark:
         "results/benchmarks/diffusion_prior/prior.tsv"
+    priority: PRIORITY_PRIOR
     threads: rule_threads("diffusion_prior")
     resources:
         mem_mb=8000,

@@ -13,6 +13,7 @@ rule synthetic_subject:
         "results/benchmarks/synthetic_subject/{subject}.tsv"
     wildcard_constraints:
         subject=wildcard_regex(ids_of_kind("synthetic")),
+    priority: PRIORITY_RENDER
     threads: workflow.cores
     resources:
         mem_mb=4000,

@@ -24,6 +24,25 @@ def _stat(path: Path) -> list[int]:
     return [int(x) for x in path.read_text().split()[1:]]
 
 
+def _timeline(log: str) -> list[dict]:
+    """Start and finish time of every job in a Snakemake log (which jobs ran side by side)."""
+    t = r"\[(\w{3} \w{3} +\d+ \d\d:\d\d:\d\d \d{4})\]"
+    fmt = "%a %b %d %H:%M:%S %Y"
+    jobs: dict[str, dict] = {}
+    for m in re.finditer(t + r"\n(?:local)?rule (\w+):\n(.*?)\n\s*jobid: (\d+)(.*?)(?=\n\[|\Z)", log, flags=re.S):
+        wc = re.search(r"wildcards: (.*)", m.group(5))
+        jobs[m.group(4)] = {"jobid": int(m.group(4)), "rule": m.group(2), "wildcards": wc.group(1).strip() if wc else "",
+                            "start": datetime.strptime(m.group(1), fmt).isoformat()}
+    for m in re.finditer(t + r"\nFinished jobid: (\d+)", log):
+        if m.group(2) in jobs:
+            jobs[m.group(2)]["end"] = datetime.strptime(m.group(1), fmt).isoformat()
+    rows = sorted(jobs.values(), key=lambda r: r["start"])
+    for r in rows:
+        if "end" in r:
+            r["seconds"] = (datetime.fromisoformat(r["end"]) - datetime.fromisoformat(r["start"])).total_seconds()
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run", type=Path, help="the clone the make run ran in")
@@ -86,6 +105,8 @@ def main() -> None:
         if c.is_file():
             shutil.copy2(c, out / f"{subj}_fine_curves.csv")
     summary["fine"] = fine
+    summary["timeline"] = _timeline(log)
+    pd.DataFrame(summary["timeline"]).to_csv(out / "timeline.csv", index=False)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     lines = [f"# make run summary ({summary['commit']})", "", "| key | value |", "|---|---|"]
     for k in ("rc", "start", "end", "wall_minutes_with_venv", "snakemake_minutes", "jobs_done", "seconds_all_jobs",

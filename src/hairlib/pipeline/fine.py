@@ -7,7 +7,6 @@ import dataclasses
 import hashlib
 import json
 import logging
-import math
 import shutil
 import tempfile
 import time
@@ -109,22 +108,23 @@ def _orient_weight(cfg, method: str, coarse_dir: Path):
     """``cfg`` with w_orient scaled by Stage I's beta reliability (``cfg.losses.orient_scale``), and a
     record of what was read (hairlib.fine.reliability). Baselines and fits without L_orient: unchanged."""
     from ..fine.config import BASELINES
-    from ..fine.reliability import orientation_reliability, read_coarse_metrics, scaled_orient_weight
+    from ..fine.reliability import CHANCE_DIR, orientation_reliability, read_coarse_metrics, scaled_orient_weight
 
     L = cfg.losses
     info: dict = {"orient_scale": L.orient_scale, "w_orient_config": L.w_orient, "w_orient": L.w_orient}
     if method in BASELINES or not L.orient or L.orient_scale == "fixed":
         return cfg, info
-    rho, read = orientation_reliability(read_coarse_metrics(coarse_dir))
+    coarse_metrics = read_coarse_metrics(coarse_dir)
+    rho, read = orientation_reliability(coarse_metrics)
     info.update(read, rho=rho)
     if rho is None:
         log.warning("fine: %s has no L_dir curve (backend %r): w_orient kept at %g", coarse_dir / "metrics.json",
-                    read_coarse_metrics(coarse_dir).get("backend"), L.w_orient)
+                    coarse_metrics.get("backend"), L.w_orient)
         return cfg, info
     w = scaled_orient_weight(L.w_orient, rho, L.orient_rho_full)
     info["w_orient"] = w
     log.info("fine: Stage I's L_dir %.3f rad (chance %.3f): beta reliability %.3f -> w_orient %g (configured %g)",
-             read["mean_dir_rad"], math.pi / 4, rho, w, L.w_orient)
+             read["mean_dir_rad"], CHANCE_DIR, rho, w, L.w_orient)
     # the resolved config reproduces the run as is: the scaled weight, fixed
     return dataclasses.replace(cfg, losses=dataclasses.replace(L, w_orient=w, orient_scale="fixed")), info
 

@@ -104,7 +104,7 @@ def test_dry_run_lists_the_dag(tmp_path: Path) -> None:
 
 
 def test_training_rules_take_their_threads_from_the_config(tmp_path: Path) -> None:
-    """threads.<rule> (default 1, capped at --cores), and a bad key stops before any job."""
+    """threads.<rule> (default 1; diffusion_prior all cores; capped at --cores), and a bad key stops before any job."""
     cfg = {"profile": "test", "subjects": [{"id": "s1", "kind": "synthetic"}], "threads": {"strand_vae": 2, "fine": 8}}
     _write_config(tmp_path, cfg)
     out = _run(tmp_path, "-n", "-p", "--forceall", "results/s1/fine/fine/strands.hair").stdout
@@ -115,7 +115,7 @@ def test_training_rules_take_their_threads_from_the_config(tmp_path: Path) -> No
         return int(lines[0].split(":")[1]) if lines else 1  # snakemake prints threads above 1 only
 
     assert threads("strand_vae") == 2 and threads("fine") == 2  # 8 capped at --cores 2
-    assert threads("diffusion_prior") == 1 and threads("coarse") == 1
+    assert threads("diffusion_prior") == 2 and threads("coarse") == 1  # all of --cores 2
     assert threads("orientation") == 1 and threads("head") == 1  # half of --cores 2
     cfg["threads"] = {"stage_two": 2}
     _write_config(tmp_path, cfg)

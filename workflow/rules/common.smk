@@ -70,6 +70,9 @@ EVAL = stage_params("evaluation", {k: v for k, v in config["evaluation"].items()
 #: threads of the per-subject preprocessing rules by default: half the cores, so that on a 2-core
 #: machine they run beside the one-thread prior chain instead of waiting for a gap in it
 HALF_CORES = max(1, workflow.cores // 2)
+#: threads of diffusion_prior by default: every core, since it starts after Stage I of every
+#: subject, alone on the machine (benchmarks/reports/threads/README.md)
+ALL_CORES = max(1, workflow.cores)
 
 #: scheduling priorities: the synthetic renders (all cores) first, then the prior chain, the
 #: longest path of the DAG (strand_dataset -> strand_vae -> hairstyle_textures -> diffusion_prior -> fine),

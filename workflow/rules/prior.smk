@@ -83,7 +83,7 @@ rule diffusion_prior:
     benchmark:
         "results/benchmarks/diffusion_prior/prior.tsv"
     priority: PRIORITY_PRIOR
-    threads: rule_threads("diffusion_prior")
+    threads: rule_threads("diffusion_prior", ALL_CORES)
     resources:
         mem_mb=8000,
         runtime=720,  # minutes, the time limit asked of a cluster

@@ -25,13 +25,12 @@ properties:
     default: auto
   threads:
     description: >
-      CPU threads per job of a rule, capped at --cores. The training rules (strand_dataset,
-      strand_vae, hairstyle_textures, diffusion_prior, coarse, fine) default to 1: on the project's
-      2-core host one thread trained faster than two, alone on the machine (strand VAE 26.4 against
-      20.2 it/s, diffusion prior 1.38 against 1.21 it/s: benchmarks/reports/threads/), and two
-      1-thread jobs run side by side. The per-subject rules orientation, head and evaluate_strands
-      default to half the cores, so that they run beside the prior chain. Raise them on a larger
-      machine, e.g. {strand_vae: 8, diffusion_prior: 8}.
+      CPU threads per job of a rule, capped at --cores. The training rules strand_dataset,
+      strand_vae, hairstyle_textures, coarse and fine default to 1, so that two of them, or one and
+      Stage I, run side by side on a 2-core host; diffusion_prior defaults to every core, as it runs
+      after Stage I, alone (measured on two hosts: benchmarks/reports/threads/README.md). The
+      per-subject rules orientation, head and evaluate_strands default to half the cores, so that
+      they run beside the prior chain. Raise them on a larger machine, e.g. {strand_vae: 8, fine: 4}.
     type: object
     additionalProperties:
       type: integer

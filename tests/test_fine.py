@@ -12,7 +12,8 @@ import torch
 from hairlib.coarse.grids import SDFGrid
 from hairlib.fine.config import ALL_METHODS, METHODS, PROFILES, FineConfig, method_config
 from hairlib.fine.decode import ScalpRoots, StrandDecoder, even_root_indices, place_strands, sample_scalp_roots
-from hairlib.fine.losses import SurfaceIndex, hair_extent, loss_chamfer, loss_length, loss_orient, loss_vol, plausible_max_length
+from hairlib.fine.losses import (SurfaceIndex, hair_extent, loss_chamfer, loss_code, loss_length, loss_orient, loss_vol,
+                                 plausible_max_length)
 from hairlib.fine.texture import TextureUNet, sample_texture
 
 
@@ -228,6 +229,37 @@ def _geom_cfg(**kw) -> FineConfig:
     cfg = method_config(PROFILES["test"], "geom")
     return dataclasses.replace(cfg, **{"iterations": 20, "checkpoint_every": 5, "log_every": 5, "num_roots": 2000,
                                        "strands_per_iter": 64, "chamfer_points": 200, **kw})
+
+
+def test_loss_code_known_answer_and_validation() -> None:
+    z = torch.tensor([[3.0, 4.0], [0.0, 0.0]], requires_grad=True)
+    L = loss_code(z)
+    assert float(L.detach()) == pytest.approx((9 + 16) / 4)
+    L.backward()
+    torch.testing.assert_close(z.grad, z.detach() / 2)  # d/dz of sum z^2 / 4
+    with pytest.raises(ValueError, match="L_code"):
+        loss_code(torch.zeros(0, 4))
+
+
+def test_w_code_adds_the_term_and_shrinks_the_codes(head, tmp_path) -> None:
+    import csv
+
+    from _fine_subject import tiny_vae
+
+    from hairlib.fine.trainer import train_fine
+
+    torch.set_num_threads(1)
+    norms = {}
+    for w in (0.0, 10.0):
+        base = _geom_cfg(lr=3e-3)
+        cfg = dataclasses.replace(base, losses=dataclasses.replace(base.losses, w_code=w))
+        inputs = _toy_inputs(head, cfg)
+        model, _ = train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / f"w{w}")
+        header = next(csv.reader(open(tmp_path / f"w{w}" / "curves.csv")))
+        assert ("code" in header) == (w > 0)
+        with torch.no_grad():
+            norms[w] = float(model.textures()[0].pow(2).mean())
+    assert norms[10.0] < norms[0.0]
 
 
 def test_training_lowers_the_geometry_loss_and_resumes(head, tmp_path) -> None:

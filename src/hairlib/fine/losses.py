@@ -126,6 +126,13 @@ def loss_length(strands: torch.Tensor, max_length: float, unit: float) -> torch.
     return (torch.relu(length - float(max_length)) / unit).pow(2).mean()
 
 
+def loss_code(z: torch.Tensor) -> torch.Tensor:
+    """L_code of (N, C) strand-VAE codes: mean ||z||^2 / C (the VAE's N(0, I) prior, up to a constant)."""
+    if z.ndim != 2 or len(z) == 0:
+        raise ValueError(f"fine/losses.py: L_code needs (N, C) codes with N >= 1, got {tuple(z.shape)}")
+    return z.pow(2).mean()
+
+
 def loss_prior(D, Z_geom: torch.Tensor, mask, num_samples: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """L_prior on ``num_samples`` random sub-samplings of Z_geom (64, R, R) to 32 x 32 (factor R / 32)."""
     from hairlib.prior.edm import prior_loss

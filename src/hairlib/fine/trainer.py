@@ -25,7 +25,7 @@ from hairlib.stage_config import config_dict
 
 from .config import FineConfig, uses_render
 from .decode import ScalpRoots, StrandDecoder, even_root_indices
-from .losses import SurfaceIndex, loss_chamfer, loss_length, loss_orient, loss_prior, loss_vol
+from .losses import SurfaceIndex, loss_chamfer, loss_code, loss_length, loss_orient, loss_prior, loss_vol
 from .texture import TextureUNet, sample_texture
 
 log = logging.getLogger("hairlib")
@@ -83,8 +83,8 @@ class FineModel(nn.Module):
 
 def _weights(cfg: FineConfig) -> dict[str, float]:
     L = cfg.losses
-    return {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior", "length")
-            if getattr(L, k)}
+    return {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior", "length", "code")
+            if getattr(L, k) and (k != "code" or L.w_code > 0)}
 
 
 def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: FineInputs, cfg: FineConfig,
@@ -93,9 +93,11 @@ def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: 
     L = cfg.losses
     Zg, Za = model.textures()
     idx = even_root_indices(inputs.roots, cfg.strands_per_iter, gen)
-    strands, _ = decoder(Zg, idx)
+    strands, z = decoder(Zg, idx)
     terms: dict[str, torch.Tensor] = {}
     info: dict[str, float] = {}
+    if L.code and L.w_code > 0:
+        terms["code"] = loss_code(z)
     if L.vol:
         terms["vol"] = loss_vol(strands, inputs.f_hair, inputs.unit)
     if L.chm:

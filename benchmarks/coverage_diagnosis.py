@@ -14,6 +14,8 @@ reasons a volume fit to the masks cannot cover it:
 * ``in_bust``: inside the predicted bust (f_bust < 0), where L_head forbids hair;
 * ``outside_box``: outside the exported grid box.
 
+It also counts the empty voxels enclosed by f_hair and f_bust (``enclosed_empty_voxels``).
+
     .venv/bin/python benchmarks/coverage_diagnosis.py /work/run4/results/synth_curly_short \
         --json benchmarks/reports/coarse_study/coverage_diagnosis_curly.json
 """
@@ -96,6 +98,14 @@ def main() -> None:
 
     miss = ~covered
     n_miss = int(miss.sum())
+    # empty space enclosed by hair and bust (a cavity a hole-filling clean-up would turn into hair)
+    from scipy import ndimage
+
+    hs = hair.sdf.numpy()
+    with torch.no_grad():
+        bs = bust.query(hair.coords().reshape(-1, 3)).numpy().reshape(hs.shape)
+    occ = (hs < 0) | (bs < 0)
+    cavity = int((ndimage.binary_fill_holes(occ) & ~occ).sum())
 
     def share(mask: np.ndarray) -> float:
         return round(float((mask & miss).sum()) / max(n_miss, 1), 4)
@@ -118,6 +128,7 @@ def main() -> None:
                             "none_of_these": share(~hull_miss & ~in_bust & ~box_miss)},
         "coverage_if_hull_misses_excused": round(float((covered | hull_miss).mean()), 4),
         "along_strand": along,
+        "hair_voxels": int((hs < 0).sum()), "enclosed_empty_voxels": cavity,
         "voxel_mm": [round(float(v) * 1e3, 2) for v in hair.voxel_size],
         "command": " ".join(sys.argv), "machine": machine_info(),
     }

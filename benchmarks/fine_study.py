@@ -103,6 +103,8 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--flush-denormal", type=int, choices=(0, 1), default=1,
                     help="torch.set_flush_denormal (1: denormal floats become 0)")
+    ap.add_argument("--code-init-dataset", type=Path, default=None,
+                    help="strand_dataset.npz: start Z_geom at the mean VAE code of its strands (aligned on the template)")
     ap.add_argument("--stop", type=int, default=None, help="stop after this step (timing checks)")
     a = ap.parse_args()
 
@@ -144,6 +146,14 @@ def main() -> None:
     D = load_diffusion(a.results / "prior" / "diffusion.pt", "cpu") if cfg.losses.prior else None
     inputs, decoder = build_inputs(scene, R / "coarse", R / "surface", R / "masks", head, verts, f_hair, vae, cfg,
                                    f, unit, "cpu")
+    if a.code_init_dataset is not None:
+        from hairlib.prior.alignment import align_strands, scalp_frames
+        from hairlib.prior.vae import encode_strands
+
+        with np.load(a.code_init_dataset) as ds:
+            local = align_strands(ds["strands"], scalp_frames(head))[0]
+        inputs.code_init = torch.as_tensor(encode_strands(vae, local).mean(0))
+        overrides["code_init_dataset"] = str(a.code_init_dataset)
     ex_roots = texel_roots(head, verts, cfg.texture_resolution)
     gt = read_strands(find_gt_strands(R / "scene"))
     rows: list[dict] = []

@@ -262,6 +262,25 @@ def test_w_code_adds_the_term_and_shrinks_the_codes(head, tmp_path) -> None:
     assert norms[10.0] < norms[0.0]
 
 
+def test_code_init_sets_the_starting_codes(head, tmp_path) -> None:
+    from _fine_subject import tiny_vae
+
+    from hairlib.fine.trainer import train_fine
+
+    torch.set_num_threads(1)
+    cfg = _geom_cfg(lr=1e-12, iterations=1, checkpoint_every=1)
+    inputs = _toy_inputs(head, cfg)
+    c = torch.linspace(-0.5, 0.5, cfg.geometry_channels)
+    inputs.code_init = c
+    model, _ = train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / "init")
+    with torch.no_grad():
+        Z = model.textures()[0]
+    torch.testing.assert_close(Z.mean(dim=(1, 2)), c, atol=5e-3, rtol=0)
+    inputs.code_init = torch.zeros(3)
+    with pytest.raises(ValueError, match="code_init"):
+        train_fine(inputs, StrandDecoder(tiny_vae(), inputs.roots), cfg, tmp_path / "bad")
+
+
 def test_training_lowers_the_geometry_loss_and_resumes(head, tmp_path) -> None:
     from _fine_subject import tiny_vae
 

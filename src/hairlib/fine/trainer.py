@@ -47,6 +47,8 @@ class FineInputs:
         render_loss: the L_render callable (None when no render term is on).
         render_modules: trainable modules the render loss owns (neural renderer), optimised with the texture.
         max_length: l_max of L_len, metres (None: L_len needs it and raises).
+        code_init: (C_geom,) strand-VAE code that Z_geom starts from at every texel (the texture U-Net's
+            output bias); None: zero, which the VAE decodes to a strand of a few centimetres.
     """
 
     f_hair: SDFGrid
@@ -58,6 +60,7 @@ class FineInputs:
     render_modules: list[nn.Module] = field(default_factory=list)
     max_length: float | None = None
     surface_index: SurfaceIndex | None = None
+    code_init: torch.Tensor | None = None
     """KD-tree over S for L_orient's proximity test (built from ``surface_points`` when None)."""
 
     def __post_init__(self) -> None:
@@ -143,6 +146,11 @@ def train_fine(inputs: FineInputs, decoder: StrandDecoder, cfg: FineConfig, run_
     run = Path(run_dir)
     torch.manual_seed(cfg.seed)
     model = FineModel(cfg, inputs.render_modules).to(device)
+    if inputs.code_init is not None:
+        if inputs.code_init.shape != (cfg.geometry_channels,):
+            raise ValueError(f"fine: code_init must be ({cfg.geometry_channels},), got {tuple(inputs.code_init.shape)}")
+        with torch.no_grad():
+            model.texture.head.bias[: cfg.geometry_channels] = inputs.code_init.to(model.texture.head.bias)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.milestones), gamma=cfg.gamma)
     gen = torch.Generator().manual_seed(cfg.seed)

@@ -65,7 +65,9 @@ class LossConfig:
     the strand VAE's own N(0, I) prior on z (hairlib.fine.losses.loss_code). On only where ``w_code`` > 0."""
     w_code: float = 0.0
     """0: off (the default). Stage II's fitted codes end 2-2.7x farther from the origin than the codes of
-    the subject's own strands (benchmarks/reports/fine_ablation/code_stats_d777f67.json)."""
+    the subject's own strands (benchmarks/reports/fine_ablation/code_stats_d777f67.json), but the code 0
+    decodes to a 1.8 cm strand, and w_code 1e-3 shortened the straight fit's strands: F(3/30) 33.2
+    against 38.2 at the same seed (benchmarks/reports/fine_ablation/README.md)."""
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--csv", action="append", default=[], help="LABEL=tidy.csv (LABEL empty: keep its methods)")
     ap.add_argument("--study", action="append", default=[], help="LABEL=study.json")
+    ap.add_argument("--mean", action="append", default=[],
+                    help="LABEL=SUBJECT:METHOD,METHOD,...: a row of the mean precision / recall / F of those methods")
     ap.add_argument("--out", type=Path, required=True, help="output stem (.csv, .md, .tex)")
     a = ap.parse_args()
     from hairlib.metrics.tables import TIDY_COLUMNS, write_tables
@@ -45,6 +47,19 @@ def main() -> None:
     frames += [study_rows(Path(p), label) for label, p in (s.split("=", 1) for s in a.study)]
     if not frames:
         raise SystemExit("fine_ablation_table.py: give at least one --csv or --study")
+    allrows = pd.concat(frames, ignore_index=True)
+    for item in a.mean:
+        label, rest = item.split("=", 1)
+        subject, methods = rest.split(":", 1)
+        names = methods.split(",")
+        sel = allrows[(allrows.subject == subject) & allrows.method.isin(names)]
+        found = set(sel.method)
+        if found != set(names):
+            raise SystemExit(f"--mean {item!r}: no rows for {sorted(set(names) - found)} of subject {subject}")
+        m = sel.groupby(["d_mm", "a_deg"], as_index=False)[["precision", "recall", "fscore"]].mean()
+        m.insert(0, "method", label)
+        m.insert(0, "subject", subject)
+        frames.append(m)
     with tempfile.TemporaryDirectory() as tmp:
         paths = []
         for k, df in enumerate(frames):

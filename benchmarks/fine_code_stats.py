@@ -37,15 +37,13 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
+    from vae_ceiling import gt_codes
+
     from hairlib.fine.config import PROFILES
     from hairlib.fine.decode import load_fitted_head
     from hairlib.fine.trainer import FineModel
     from hairlib.prior.textures import scalp_grid_full
-    from hairlib.io.scene import load_scene
-    from hairlib.io.strands import read_strands
-    from hairlib.io.strandset import resample_strands
-    from hairlib.prior.alignment import align_strands, scalp_frames
-    from hairlib.prior.vae import encode_strands, load_strand_vae
+    from hairlib.prior.vae import load_strand_vae
 
     vae = load_strand_vae(a.vae)
     cfg = PROFILES["preview"]
@@ -55,8 +53,7 @@ def main() -> None:
         subj, ckpt = rest.split(":", 1)
         subj = Path(subj)
         head, verts = load_fitted_head(subj / "head")
-        gt = resample_strands(read_strands(load_scene(subj / "scene").gt_strands), vae.num_points).as_array()
-        z_gt = encode_strands(vae, align_strands(gt, scalp_frames(head, verts))[0])
+        _, z_gt, _ = gt_codes(subj, vae)
         state = torch.load(ckpt, map_location="cpu", weights_only=False)
         sd = state.get("model", state)
         model = FineModel(cfg)

@@ -24,6 +24,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_info, write_json  # noqa: E402
 
 
+def gt_codes(subject: Path, vae) -> tuple[np.ndarray, np.ndarray, object]:
+    """The subject's GT strands resampled to the decoder's points (N, L, 3), their codes z = mu (N, C) in
+    the fitted scalp's TBN frames, and the ``align_strands`` result (local, face_idx, roots) as a tuple."""
+    from hairlib.fine.decode import load_fitted_head
+    from hairlib.io.scene import load_scene
+    from hairlib.io.strands import read_strands
+    from hairlib.io.strandset import resample_strands
+    from hairlib.prior.alignment import align_strands, scalp_frames
+    from hairlib.prior.vae import encode_strands
+
+    head, verts = load_fitted_head(subject / "head")
+    frames = scalp_frames(head, verts)
+    gt = resample_strands(read_strands(load_scene(subject / "scene").gt_strands), vae.num_points).as_array()
+    aligned = align_strands(gt, frames)
+    return gt, encode_strands(vae, aligned[0]), (frames, *aligned)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("subject", type=Path, help="results/<subject> folder with scene/ and head/")
@@ -35,22 +52,15 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(a.threads)
-    from hairlib.fine.decode import load_fitted_head
-    from hairlib.io.scene import load_scene
-    from hairlib.io.strands import read_strands, write_strands
-    from hairlib.io.strandset import StrandSet, resample_strands
+    from hairlib.io.strands import write_strands
+    from hairlib.io.strandset import StrandSet
     from hairlib.pipeline.evaluate import evaluate
-    from hairlib.prior.alignment import align_strands, scalp_frames, unalign_strands
-    from hairlib.prior.vae import decode_latents, encode_strands, load_strand_vae
+    from hairlib.prior.alignment import unalign_strands
+    from hairlib.prior.vae import decode_latents, load_strand_vae
 
-    scene = load_scene(a.subject / "scene")
     vae = load_strand_vae(a.vae)
-    head, verts = load_fitted_head(a.subject / "head")
-    frames = scalp_frames(head, verts)
     t0 = time.perf_counter()
-    gt = resample_strands(read_strands(scene.gt_strands), vae.num_points).as_array()
-    local, face_idx, roots = align_strands(gt, frames)
-    z = encode_strands(vae, local)
+    gt, z, (frames, _, face_idx, roots) = gt_codes(a.subject, vae)
     rec_local = decode_latents(vae, z)
     rec = unalign_strands(rec_local, frames, roots, face_idx)
     point_err_mm = float(np.linalg.norm(rec - gt, axis=-1).mean() * 1e3)

@@ -60,11 +60,10 @@ class LossConfig:
     toward them. On this session's Stage I, F(3/30) was straight 47.3 at 1e-3, 55.4 at 1e-4 and 63.3
     without the prior; curly 29.1 / 27.6 / 26.3 (benchmarks/reports/fine_ablation/)."""
     w_length: float = 1.0
-    code: bool = True
-    """L_code (ours, not in the paper): mean ||z||^2 / C of the codes the decoder reads this iteration,
-    the strand VAE's own N(0, I) prior on z (hairlib.fine.losses.loss_code). On only where ``w_code`` > 0."""
     w_code: float = 0.0
-    """0: off (the default). Stage II's fitted codes end 2-2.7x farther from the origin than the codes of
+    """weight of L_code (ours, not in the paper): mean ||z||^2 / C of the codes the decoder reads this
+    iteration, the strand VAE's own N(0, I) prior on z (hairlib.fine.losses.loss_code); on where > 0.
+    0: off (the default). Stage II's fitted codes end 2-2.7x farther from the origin than the codes of
     the subject's own strands (benchmarks/reports/fine_ablation/code_stats_d777f67.json), but the code 0
     decodes to a 1.8 cm strand, and w_code 1e-3 shortened the straight fit's strands: F(3/30) 33.2
     against 38.2 at the same seed (benchmarks/reports/fine_ablation/README.md)."""

@@ -60,8 +60,8 @@ class FineInputs:
     render_modules: list[nn.Module] = field(default_factory=list)
     max_length: float | None = None
     surface_index: SurfaceIndex | None = None
-    code_init: torch.Tensor | None = None
     """KD-tree over S for L_orient's proximity test (built from ``surface_points`` when None)."""
+    code_init: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         if self.surface_index is None:
@@ -86,8 +86,11 @@ class FineModel(nn.Module):
 
 def _weights(cfg: FineConfig) -> dict[str, float]:
     L = cfg.losses
-    return {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior", "length", "code")
-            if getattr(L, k) and (k != "code" or L.w_code > 0)}
+    w = {k: getattr(L, f"w_{k}") for k in ("vol", "chm", "orient", "silhouette", "rgb", "prior", "length")
+         if getattr(L, k)}
+    if L.w_code > 0:
+        w["code"] = L.w_code
+    return w
 
 
 def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: FineInputs, cfg: FineConfig,
@@ -99,7 +102,7 @@ def compute_losses(step: int, model: FineModel, decoder: StrandDecoder, inputs: 
     strands, z = decoder(Zg, idx)
     terms: dict[str, torch.Tensor] = {}
     info: dict[str, float] = {}
-    if L.code and L.w_code > 0:
+    if L.w_code > 0:
         terms["code"] = loss_code(z)
     if L.vol:
         terms["vol"] = loss_vol(strands, inputs.f_hair, inputs.unit)

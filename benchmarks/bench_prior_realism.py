@@ -7,8 +7,8 @@ Target (issue #16, "Diffusion-prior samples are realistic enough to help"): mean
 mean curvature of sampled hairstyles within 25 % of the training set's, and the share of strand
 points inside the bust under 1 %, measured as the prior's realism report does
 (``hairlib.prior.train_diffusion.evaluate_diffusion``: 1024 strands per hairstyle rooted at random
-on-scalp texels, ``hairlib.prior.sampler.strand_stats``, ``BustCollider`` on the template head;
-reference = decoded training textures).
+on-scalp texels, ``hairlib.prior.realism``: points 1..L-1 against ``BustCollider`` on the template
+head, the roots left out; reference = every decoded training texture).
 
 Settings compared (the trained denoiser D is the same in every row):
 
@@ -35,11 +35,6 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import machine_info, write_json  # noqa: E402
 
-LENGTH_TOL = 0.25
-CURV_TOL = 0.25
-INSIDE_MAX = 0.01
-
-
 def _clamped(model, lo: torch.Tensor, hi: torch.Tensor):
     """Denoiser D'(x, s) = clamp(D(x, s), lo, hi) per channel (lo, hi: (C,) in diffusion units)."""
     def D(x, s):
@@ -58,13 +53,9 @@ def sample_codes(D, n: int, c: int, *, steps: int, churn: float, temp: float, se
 
 
 def stats_of(hairstyles, head, collider) -> dict:
-    from hairlib.prior.sampler import strand_stats
+    from hairlib.prior.realism import realism_stats
 
-    centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
-    st = [strand_stats(s, centre) for s in hairstyles]
-    return {"length_mean_m": float(np.concatenate([s["length"] for s in st]).mean()),
-            "curvature_mean": float(np.concatenate([s["curvature"] for s in st]).mean()),
-            "inside_bust_share": float(np.mean([collider.inside(s.points).mean() for s in hairstyles]))}
+    return realism_stats(hairstyles, head, collider)
 
 
 def main() -> int:
@@ -84,6 +75,7 @@ def main() -> int:
     torch.set_num_threads(2)
 
     from hairlib.head.template import template_head
+    from hairlib.prior.realism import CURVATURE_TOL, DEEP_DEPTH_M, INSIDE_MAX, LENGTH_TOL, realism_verdict
     from hairlib.prior.textures import TextureDataset, texture_to_random_strands
     from hairlib.prior.train_diffusion import load_diffusion, split_textures
     from hairlib.prior.vae import load_strand_vae
@@ -135,27 +127,26 @@ def main() -> int:
         st = stats_of(hs, head, collider)
         norm = float(z.norm(dim=1)[:, m].mean())
         row = {"setting": spec, "steps": steps, "churn": churn, "clip": clip, "temp": temp, **st,
-               "code_norm_mean": norm, "length_ratio": st["length_mean_m"] / ref["length_mean_m"],
-               "curvature_ratio": st["curvature_mean"] / ref["curvature_mean"], "wall_s": round(wall, 2)}
-        row["meets"] = bool(abs(row["length_ratio"] - 1) <= LENGTH_TOL and abs(row["curvature_ratio"] - 1) <= CURV_TOL
-                            and st["inside_bust_share"] < INSIDE_MAX)
+               "code_norm_mean": norm, "wall_s": round(wall, 2), **realism_verdict(st, ref)}
         rows.append(row)
         print(json.dumps(row), flush=True)
     cmd = "python benchmarks/bench_prior_realism.py " + " ".join(sys.argv[1:])
     write_json(a.json, {"command": cmd, "prior_dir": str(a.prior_dir), "samples": a.samples, "seed": a.seed,
-                        "targets": {"length_within": LENGTH_TOL, "curvature_within": CURV_TOL, "inside_bust_below": INSIDE_MAX},
+                        "targets": {"length_within": LENGTH_TOL, "curvature_within": CURVATURE_TOL, "inside_bust_below": INSIDE_MAX},
                         "reference_training": ref, "rows": rows, "machine": machine_info()})
     md = ["# Diffusion-prior sample realism per sampler setting (issue #16)", "",
           f"Command: `{cmd}`; {a.samples} sampled hairstyles per setting and {len(refs)} decoded training textures, "
           "1024 strands each (the prior's realism report protocol). Target: length and curvature means within 25 % "
-          "of the training set's, share of points inside the bust < 1 %.", "",
+          "of the training set's, share of points 1..L-1 inside the bust < 1 % (the root, on the scalp, is left out).", "",
           f"Training reference: length {ref['length_mean_m'] * 1e3:.1f} mm, curvature {ref['curvature_mean']:.4f}, "
-          f"inside bust {100 * ref['inside_bust_share']:.2f} %, code norm {ref['code_norm_mean']:.2f}.", "",
-          "| setting | length mm (ratio) | curvature (ratio) | inside bust % | code norm | wall s | meets |",
-          "|---|---|---|---|---|---|---|"]
+          f"points 1..L-1 inside the bust {100 * ref['inside_share']:.2f} % "
+          f"(deeper than {DEEP_DEPTH_M * 1e3:g} mm {100 * ref['deep_share']:.2f} %), code norm {ref['code_norm_mean']:.2f}.", "",
+          f"| setting | length mm (ratio) | curvature (ratio) | inside bust % | deeper {DEEP_DEPTH_M * 1e3:g} mm % "
+          "| code norm | wall s | meets |",
+          "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         md.append(f"| {r['setting']} | {r['length_mean_m'] * 1e3:.1f} ({r['length_ratio']:.2f}) | {r['curvature_mean']:.4f} "
-                  f"({r['curvature_ratio']:.2f}) | {100 * r['inside_bust_share']:.2f} | {r['code_norm_mean']:.2f} | "
+                  f"({r['curvature_ratio']:.2f}) | {100 * r['inside_share']:.2f} | {100 * r['deep_share']:.2f} | {r['code_norm_mean']:.2f} | "
                   f"{r['wall_s']} | {'yes' if r['meets'] else 'no'} |")
     a.md.parent.mkdir(parents=True, exist_ok=True)
     a.md.write_text("\n".join(md) + "\n")

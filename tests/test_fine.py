@@ -177,6 +177,22 @@ def test_losses_known_answers() -> None:
     assert m == 0 and float(o) == 0.0
 
 
+def test_masked_l1_is_per_hair_pixel_summed_over_channels() -> None:
+    from hairlib.fine.render_loss import masked_l1
+
+    pred, target = torch.full((8, 8, 3), 0.75), torch.full((8, 8, 3), 0.25)
+    small, big = torch.zeros(8, 8), torch.ones(8, 8)
+    small[2:4, 2:4] = 1.0
+    # 0.5 per channel, 3 channels: 1.5 whatever the mask's area (a mean over the image would give 1.5 x area share)
+    assert float(masked_l1(pred, target, small)) == pytest.approx(1.5, rel=1e-5)
+    assert float(masked_l1(pred, target, big)) == pytest.approx(1.5, rel=1e-5)
+    pred2 = pred.clone()
+    pred2[6:, 6:] = 5.0  # errors outside the mask do not count
+    assert float(masked_l1(pred2, target, small)) == pytest.approx(1.5, rel=1e-5)
+    with pytest.raises(ValueError, match="do not match"):
+        masked_l1(pred, target, torch.ones(4, 4))
+
+
 def test_methods_switch_losses() -> None:
     base = PROFILES["test"]
     geom = method_config(base, "geom")

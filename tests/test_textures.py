@@ -197,10 +197,14 @@ def test_train_and_evaluate_writes_samples_and_report(head, tmp_path):
     ds = TextureDataset(npz)
     train, held = split_textures(ds)
     assert list(held) == [2] and list(train) == [0, 1]
-    res = evaluate_diffusion(load_diffusion(path), ds, held, train, vae, head, tmp_path, resolve_profile("test", over))
-    assert len(res["samples"]) == 2 and res["samples"][0].num_strands == 1024  # 1024-strand hairstyles
+    cfg = resolve_profile("test", {**over, "num_samples": 1, "realism_samples": 3})
+    res = evaluate_diffusion(load_diffusion(path), ds, held, train, vae, head, tmp_path, cfg)
+    assert len(res["samples"]) == 3 and res["samples"][0].num_strands == 1024  # 1024-strand hairstyles
     names = {p.name for p in (tmp_path / "samples").iterdir()}
-    assert {"sample_000.hair", "sample_000.png", "sample_001.hair"} <= names
+    assert names == {"sample_000.hair", "sample_000.png"}  # num_samples of the realism_samples are written
+    real = res["realism"]
+    assert real["sample"]["hairstyles"] == 3 and real["train"]["hairstyles"] == 2  # every training texture
+    assert 0.0 <= real["train"]["inside_share"] < 0.05 and real["train"]["length_mean_m"] > 0
     csv = (tmp_path / "reports" / "diffusion_eval.csv").read_text().splitlines()
     assert csv[0] == "section,metric,value,reference" and sum(r.startswith("held_out_L_diff") for r in csv) == 7
     assert (tmp_path / "reports" / "diffusion_eval.md").read_text().startswith("# Diffusion prior evaluation")

@@ -54,10 +54,13 @@ class LossConfig:
     w_silhouette: float = 1e-5
     """the official code's silhouette weight (lambda_render * lambda_mask = 1e-3 * 1e-2)."""
     w_rgb: float = 1e-3
+    """the supplement's weight, on L_rgb normalised as the official code does (per hair pixel, summed over
+    the colour channels: hairlib.fine.render_loss.masked_l1)."""
     w_prior: float = 1e-4
-    """1e-3 in the supplement (the ``paper`` profile). Our preview prior's samples are 0.76 of the
-    training hairstyles' length (benchmarks/reports/prior_realism.md), and at 1e-3 L_prior pulls the fit
-    toward them. On this session's Stage I, F(3/30) was straight 47.3 at 1e-3, 55.4 at 1e-4 and 63.3
+    """1e-3 in the supplement (the ``paper`` profile). Our preview prior's samples were 0.76 of the
+    training hairstyles' length (benchmarks/reports/prior_realism.md; the d777f67 prior's: 1.05x, but 1.27x
+    as curly and 2.75 % of points inside the bust, prior_realism_d777f67.md), and at 1e-3 L_prior pulls
+    the fit toward them. On this session's Stage I, F(3/30) was straight 47.3 at 1e-3, 55.4 at 1e-4 and 63.3
     without the prior; curly 29.1 / 27.6 / 26.3 (benchmarks/reports/fine_ablation/)."""
     w_length: float = 1.0
     w_code: float = 0.0
@@ -109,13 +112,13 @@ class FineConfig:
     chamfer_points: int = 10_000
     """K points of S per iteration for L_chm."""
     orient_threshold: float = 0.001
+    """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
     max_length_factor: float = 2.2
     """l_max of L_len = this x the distance from the scalp within which ``extent_quantile`` of f_hair's
     inside lies (the longest ground-truth strand is 2.2x that extent on our synthetic subjects)."""
     extent_quantile: float = 0.9
     """quantile of the hair volume's distances to the scalp that defines its extent (below 1: floaters
     of Stage I's volume far from the head do not count)."""
-    """strand points whose squared distance to S is below this (unit-sphere units^2) enter L_orient."""
     prior_samples: int = 8
     """random 32 x 32 sub-samplings of Z_geom per L_prior evaluation (32 in the paper; 8 in preview:
     1.28 against 1.55 s per iteration, benchmarks/reports/fine_iteration_prior_samples.json)."""

@@ -92,8 +92,27 @@ class RenderLoss:
         m = self.masks[v].to(r["silhouette"])
         out = {"silhouette": (r["silhouette"] - m).abs().mean()}
         if "rgb" in r:
-            out["rgb"] = ((r["rgb"] - self.images[v].to(r["rgb"])).abs() * m[..., None]).mean()
+            out["rgb"] = masked_l1(r["rgb"], self.images[v].to(r["rgb"]), m)
         return out
+
+
+def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """L_rgb as the official code normalises it: sum over pixels and channels of |pred - target| x mask,
+    divided by the mask's sum (+ 1e-5), i.e. the per-hair-pixel L1 summed over the channels.
+
+    A mean over every pixel and channel, as this module took before, is 3 HW / sum(mask) times smaller:
+    10x and 12.6x on our straight and curly subjects, whose hair covers 30 % and 24 % of a view.
+
+    Args:
+        pred, target: (H, W, C) colours in [0, 1].
+        mask: (H, W) hair mask in [0, 1].
+    Returns:
+        scalar tensor.
+    """
+    if pred.shape != target.shape or pred.shape[:2] != mask.shape:
+        raise ValueError(f"hairlib.fine.render_loss: pred {tuple(pred.shape)}, target {tuple(target.shape)} and "
+                         f"mask {tuple(mask.shape)} do not match")
+    return ((pred - target).abs() * mask[..., None]).sum() / (mask.sum() + 1e-5)
 
 
 def hair_mask_dir(cfg: FineConfig, masks_dir: str | Path | None, coarse_dir: str | Path) -> tuple[Path, str]:

@@ -199,7 +199,13 @@ class DiffusionConfig:
     log_every: int = 10
     """steps between curve entries and divergence-guard checks."""
     num_samples: int = 4
-    """hairstyles sampled for the report."""
+    """sampled hairstyles written to ``samples/`` (``.hair`` and a preview PNG each)."""
+    realism_samples: int = 16
+    """hairstyles sampled for the report's realism figures (the first ``num_samples`` of them are the
+    written ones). 4 samples against 4 training textures reported the samples 2.9x too long; against
+    all 108 training textures, 16 samples of the same prior are 1.05x (benchmarks/reports/prior_realism_d777f67.md)."""
+    realism_references: int = 0
+    """training textures decoded as the realism reference (0: all of them)."""
     sample_steps: int = 18
     """sampler steps (EDM Heun)."""
     eval_textures: int = 8
@@ -227,19 +233,22 @@ class DiffusionConfig:
     def validate(self) -> None:
         if not 0.0 <= self.warmup < 1.0:
             raise ValueError(f"config key 'diffusion.warmup': must lie in [0, 1), got {self.warmup!r}")
-        for k in ("batch_size", "steps", "checkpoint_every", "log_every"):
+        for k in ("batch_size", "steps", "checkpoint_every", "log_every", "realism_samples"):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key 'diffusion.{k}': must be >= 1, got {getattr(self, k)!r}")
+        for k in ("num_samples", "realism_references"):
+            if getattr(self, k) < 0:
+                raise ValueError(f"config key 'diffusion.{k}': must be >= 0, got {getattr(self, k)!r}")
 
 
 DIFFUSION_PROFILES: dict[str, DiffusionConfig] = {
     "test": DiffusionConfig(unet=UNetSizes(model_channels=16, channel_mult=(1, 2), num_blocks=1, attn_resolutions=(16,)),
                             batch_size=8, steps=60, ema_decay=0.9, checkpoint_every=20, log_every=5, num_samples=2,
-                            sample_steps=6, eval_textures=2, lr=1e-3, warmup=0.9),
+                            realism_samples=2, sample_steps=6, eval_textures=2, lr=1e-3, warmup=0.9),
     "preview": DiffusionConfig(),
     # EDM's DDPM++ CIFAR-10 32x32 network with the paper's optimiser
     "paper": DiffusionConfig(unet=UNetSizes(model_channels=128, channel_mult=(1, 2, 2), num_blocks=4,
                                             attn_resolutions=(16,), dropout=0.1),
                              batch_size=64, steps=200_000, ema_decay=0.9999, checkpoint_every=5000, log_every=100,
-                             num_samples=16, sample_steps=18, eval_textures=32, lr=1e-4, warmup=0.99),
+                             num_samples=16, realism_samples=64, sample_steps=18, eval_textures=32, lr=1e-4, warmup=0.99),
 }

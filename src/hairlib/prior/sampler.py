@@ -112,7 +112,8 @@ def _preview_png(path: Path, strands, title: str) -> Path:
 
 def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head, vertices: np.ndarray | None = None,
                       in_channels: int = 64, num_steps: int = 18, offset: tuple[int, int] = (4, 4),
-                      seed: int = 0, S_churn: float = 0.0, device="cpu", num_strands: int = 1024) -> list:
+                      seed: int = 0, S_churn: float = 0.0, device="cpu", num_strands: int = 1024,
+                      written: int | None = None) -> list:
     """Sample ``n`` Z_LR (C, 32, 32) and decode each into a ``num_strands``-strand hairstyle.
 
     Samples are drawn in the diffusion's scaled space and multiplied by ``model.latent_scale``
@@ -122,7 +123,8 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
     from the sample's on-scalp texels
     (:func:`hairlib.prior.textures.texture_to_random_strands`; the template scalp covers ~43%
     of the UV square, ~443 of the 1024 LR texels). Writes ``sample_{k:03d}.hair`` and
-    ``sample_{k:03d}.png`` (front and side line plots) into ``out_dir``.
+    ``sample_{k:03d}.png`` (front and side line plots) into ``out_dir`` for the first ``written``
+    samples (None: all n).
 
     Returns:
         list of the n decoded StrandSets (world, metres).
@@ -140,7 +142,8 @@ def sample_hairstyles(out_dir: str | Path, n: int, *, model: Denoiser, vae, head
     for k in range(int(n)):
         hs = texture_to_random_strands(z[k], np.ones(z.shape[-2:], bool), head, vertices, vae, num_strands=num_strands,
                                        grid_resolution=256, offset=offset, seed=int(seed) * 1000 + k)
-        write_strands(out / f"sample_{k:03d}.hair", hs)
-        _preview_png(out / f"sample_{k:03d}.png", hs, f"diffusion sample {k}: {hs.num_strands} strands")
+        if written is None or k < int(written):
+            write_strands(out / f"sample_{k:03d}.hair", hs)
+            _preview_png(out / f"sample_{k:03d}.png", hs, f"diffusion sample {k}: {hs.num_strands} strands")
         result.append(hs)
     return result

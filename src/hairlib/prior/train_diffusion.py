@@ -254,13 +254,16 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
 
     Figures: held-out L_diff per sigma bucket (and of the F = 0 baseline D = c_skip x, the
     Wiener filter of Gaussian data, for comparison); denoising gain at sigma = 0.5 (MSE of
-    the noisy input / MSE of D's output, on-scalp; target >= 2); realism of sampled
-    hairstyles against decoded training textures (1D Wasserstein distances and means of
-    strand length, curvature and root-to-tip direction; share of points inside the bust).
+    the noisy input / MSE of D's output, on-scalp; target >= 2); realism of ``realism_samples``
+    sampled hairstyles against every decoded training texture (or ``realism_references`` of them):
+    1D Wasserstein distances and means of strand length, curvature and root-to-tip direction, the
+    share of points inside the bust and the targets of issue #16 (:mod:`hairlib.prior.realism`).
+    The first ``num_samples`` samples are written to ``samples/``.
     """
     from scipy.stats import wasserstein_distance
 
     from hairlib.prior.edm import edm_coefficients
+    from hairlib.prior.realism import DEEP_DEPTH_M, INSIDE_MAX, realism_stats, realism_verdict
     from hairlib.prior.sampler import sample_hairstyles, strand_stats
     from hairlib.prior.textures import texture_to_random_strands
     from hairlib.synth.collision import BustCollider
@@ -290,12 +293,17 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
     rows += [("denoising_sigma_0.5", "mse_noisy", mse_noisy, ""), ("denoising_sigma_0.5", "mse_denoised", mse_d, mse_skip),
              ("denoising_sigma_0.5", "gain (target >= 2)", gain, mse_noisy / max(mse_skip, 1e-30))]
     t0, c0 = time.perf_counter(), time.process_time()
-    samples = sample_hairstyles(out / "samples", int(cfg["num_samples"]), model=model, vae=vae, head=head,
+    n_real = max(int(cfg.get("realism_samples", cfg["num_samples"])), int(cfg["num_samples"]), 1)
+    samples = sample_hairstyles(out / "samples", n_real, model=model, vae=vae, head=head,
                                 in_channels=ds.latents.shape[1], num_steps=int(cfg["sample_steps"]), seed=seed,
-                                device=dev)
+                                device=dev, written=int(cfg["num_samples"]))
     t_sample = time.perf_counter() - t0
     c_sample = time.process_time() - c0
-    ref_ids = train_ids[np.random.default_rng(seed).choice(len(train_ids), min(len(train_ids), len(samples)), replace=False)]
+    # the reference is every training texture (or realism_references of them): 4 of them against 4
+    # samples once read 2.9x the training length where all 108 read 1.05x
+    n_ref = int(cfg.get("realism_references", 0))
+    n_ref = len(train_ids) if n_ref <= 0 else min(len(train_ids), n_ref)
+    ref_ids = train_ids[np.random.default_rng(seed).choice(len(train_ids), n_ref, replace=False)]
     refs = [texture_to_random_strands(ds.texture(t), ds.mask, head, None, vae, num_strands=1024,
                                       grid_resolution=ds.resolution, seed=seed * 1000 + k) for k, t in enumerate(ref_ids)]
     centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
@@ -306,9 +314,15 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
         a, b = np.concatenate([s[key] for s in st_s]), np.concatenate([s[key] for s in st_r])
         rows.append(("realism", f"{key} wasserstein", float(wasserstein_distance(a, b)), ""))
         rows.append(("realism", f"{key} mean (sample vs train)", float(a.mean()), float(b.mean())))
-    inside_s = float(np.mean([collider.inside(s.points).mean() for s in samples]))
-    inside_r = float(np.mean([collider.inside(s.points).mean() for s in refs]))
-    rows.append(("realism", "share of points inside the bust (sample vs train)", inside_s, inside_r))
+    real_s, real_r = realism_stats(samples, head, collider), realism_stats(refs, head, collider)
+    verdict = realism_verdict(real_s, real_r)
+    rows.append(("realism", "share of points 1..L-1 inside the bust (sample vs train)", real_s["inside_share"],
+                 real_r["inside_share"]))
+    rows.append(("realism", f"share of points 1..L-1 deeper than {DEEP_DEPTH_M * 1e3:g} mm (sample vs train)",
+                 real_s["deep_share"], real_r["deep_share"]))
+    rows.append(("realism", "length mean ratio (target within 0.75-1.25)", verdict["length_ratio"], ""))
+    rows.append(("realism", "curvature mean ratio (target within 0.75-1.25)", verdict["curvature_ratio"], ""))
+    rows.append(("realism", "hairstyles (sample vs train)", float(len(samples)), float(len(refs))))
     rows.append(("realism", "strands per sampled hairstyle (sample vs train)", float(np.mean([s.num_strands for s in samples])),
                  float(np.mean([s.num_strands for s in refs]))))
     t = dict(timing or {})
@@ -329,6 +343,10 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
           "training hairstyles for realism.", "", "| section | metric | value | reference |", "|---|---|---|---|"]
     md += [f"| {sec} | {name} | {val:.4g} | {ref if isinstance(ref, str) else f'{ref:.4g}'} |" for sec, name, val, ref in rows]
     md += ["", f"Denoising gain target (>= 2 at sigma = 0.5): {'met' if gain >= 2 else 'NOT met'}.",
+           f"Realism targets (issue #16; length and curvature means within 25 % of the training set's, "
+           f"points inside the bust < {100 * INSIDE_MAX:g} %): length {'met' if verdict['length_ok'] else 'NOT met'}, "
+           f"curvature {'met' if verdict['curvature_ok'] else 'NOT met'}, "
+           f"inside the bust {'met' if verdict['inside_ok'] else 'NOT met'}.",
            "Timings on the machine that ran it (a 2-core shared CPU for preview)."]
     (rep / "diffusion_eval.md").write_text("\n".join(md) + "\n")
-    return {"rows": rows, "gain": gain, "samples": samples}
+    return {"rows": rows, "gain": gain, "samples": samples, "realism": {"sample": real_s, "train": real_r, **verdict}}

@@ -67,6 +67,10 @@ def test_report_on_test_profile(tmp_path: Path) -> None:
              "results/report/s1/strands_gt.png", "results/report/s1/strands_gt_offset.png",
              "results/report/tables/strands.html", "results/report/fscore_strands.png",
              "results/report/runtime.png", "results/report/tables/runtime.html"]
+    # the runtime table waits for the metric tables only (common.smk: runtime_inputs), and the masks and
+    # orientation jobs feed figures, not those tables here (GT baselines): Snakemake may order them after
+    # it. Build the figures first so that the table has their benchmark files to read.
+    run_snakemake(tmp_path, *[i for i in items if "runtime" not in i], snakefile=snakefile)
     run_snakemake(tmp_path, *items, snakefile=snakefile)
     for item in items:
         assert (tmp_path / item).stat().st_size > 300, item

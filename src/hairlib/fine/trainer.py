@@ -48,7 +48,10 @@ class FineInputs:
         render_modules: trainable modules the render loss owns (neural renderer), optimised with the texture.
         max_length: l_max of L_len, metres (None: L_len needs it and raises).
         code_init: (C_geom,) strand-VAE code that Z_geom starts from at every texel (the texture U-Net's
-            output bias); None: zero, which the VAE decodes to a strand of a few centimetres.
+            output bias); None: zero, which the VAE decodes to a strand of a few centimetres. Measured on
+            the straight subject with the training strands' mean code, seeds 0-2: F(3/30) 44.0 / 36.2 /
+            28.2 against 38.2 / 76.5 / 63.3 from zero (strands 0.19-0.23 m against 0.185 m true;
+            benchmarks/reports/fine_ablation/README.md), so None stays the default.
     """
 
     f_hair: SDFGrid

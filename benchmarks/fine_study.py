@@ -119,7 +119,7 @@ def main() -> None:
     from hairlib.io.strands import read_strands, write_strands
     from hairlib.pipeline.common import setup_logging
     from hairlib.pipeline.evaluate import find_gt_strands
-    from hairlib.pipeline.fine import build_inputs
+    from hairlib.pipeline.fine import build_inputs, orient_weight
     from hairlib.prior.train_diffusion import load_diffusion
     from hairlib.prior.vae import load_strand_vae
     from hairlib.stage_config import config_dict, override
@@ -133,6 +133,10 @@ def main() -> None:
         baseline_row(a, override(PROFILES["preview"], overrides, "fine"), overrides)
         return
     cfg = method_config(override(PROFILES["preview"], overrides, "fine"), a.method)
+    # w_orient scaled by Stage I's beta reliability exactly as the workflow's rule does (studies before
+    # 2026-12-24 21:40 UTC skipped this: on the curly subject they ran at w_orient 0.1 where the rule ran
+    # at 0.032; their study.json "config" shows orient_scale "reliability" with w_orient 0.1)
+    cfg, _ = orient_weight(cfg, a.method, a.results / a.subject / "coarse")
     if a.eval_every % cfg.checkpoint_every:
         raise SystemExit(f"--eval-every {a.eval_every} must be a multiple of fine.checkpoint_every {cfg.checkpoint_every}")
     R = a.results / a.subject

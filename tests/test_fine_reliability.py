@@ -11,7 +11,7 @@ import pytest
 
 from hairlib.fine.config import PROFILES
 from hairlib.fine.reliability import CHANCE_DIR, orientation_reliability, scaled_orient_weight
-from hairlib.pipeline.fine import _orient_weight
+from hairlib.pipeline.fine import orient_weight
 
 
 def _curve(values, start_step=0, every=10):
@@ -63,7 +63,7 @@ def test_rule_entry_scales_w_orient_and_records_it(tmp_path):
     cfg = PROFILES["preview"]
     assert cfg.losses.orient_scale == "reliability" and PROFILES["paper"].losses.orient_scale == "fixed"
     curly = _coarse(tmp_path, {"backend": "grid", "curve": _curve([0.75] * 20)})
-    out, info = _orient_weight(cfg, "fine", curly)
+    out, info = orient_weight(cfg, "fine", curly)
     rho = 1 - 0.75 / CHANCE_DIR
     assert info["rho"] == pytest.approx(rho)
     assert out.losses.w_orient == pytest.approx(cfg.losses.w_orient * rho / cfg.losses.orient_rho_full)
@@ -72,20 +72,20 @@ def test_rule_entry_scales_w_orient_and_records_it(tmp_path):
     # the paper profile, a baseline and a fit without L_orient are left alone
     for c, m in ((PROFILES["paper"], "fine"), (cfg, "prior_sample"),
                  (dataclasses.replace(cfg, losses=dataclasses.replace(cfg.losses, orient=False)), "fine")):
-        assert _orient_weight(c, m, curly)[0] == c
+        assert orient_weight(c, m, curly)[0] == c
     # the oracle's beta is the truth: no curve, weight kept
     oracle = tmp_path / "o"
     oracle.mkdir()
     (oracle / "metrics.json").write_text(json.dumps({"backend": "oracle"}))
-    assert _orient_weight(cfg, "fine", oracle)[0] == cfg
+    assert orient_weight(cfg, "fine", oracle)[0] == cfg
 
 
 def test_missing_or_broken_metrics_name_the_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="metrics.json"):
-        _orient_weight(PROFILES["preview"], "fine", tmp_path)
+        orient_weight(PROFILES["preview"], "fine", tmp_path)
     (tmp_path / "metrics.json").write_text("{not json")
     with pytest.raises(ValueError, match="metrics.json"):
-        _orient_weight(PROFILES["preview"], "fine", tmp_path)
+        orient_weight(PROFILES["preview"], "fine", tmp_path)
 
 
 def test_config_key_errors():

@@ -104,7 +104,7 @@ def build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair,
     return FineInputs(f_hair, surface, roots, mask, unit, render_loss, render_modules, max_length), decoder
 
 
-def _orient_weight(cfg, method: str, coarse_dir: Path):
+def orient_weight(cfg, method: str, coarse_dir: Path):
     """``cfg`` with w_orient scaled by Stage I's beta reliability (``cfg.losses.orient_scale``), and a
     record of what was read (hairlib.fine.reliability). Baselines and fits without L_orient: unchanged."""
     from ..fine.config import BASELINES
@@ -159,7 +159,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
 
     t0 = time.perf_counter()
     cfg = method_config(cfg if cfg is not None else PROFILES[profile], method)
-    cfg, orient_info = _orient_weight(cfg, method, Path(coarse_dir))
+    cfg, orient_info = orient_weight(cfg, method, Path(coarse_dir))
     dev = resolve_device(device)
     if threads is not None:
         torch.set_num_threads(max(1, int(threads)))

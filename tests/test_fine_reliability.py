@@ -60,8 +60,9 @@ def _coarse(tmp_path, metrics):
 
 
 def test_rule_entry_scales_w_orient_and_records_it(tmp_path):
-    cfg = PROFILES["preview"]
-    assert cfg.losses.orient_scale == "reliability" and PROFILES["paper"].losses.orient_scale == "fixed"
+    assert PROFILES["preview"].losses.orient_scale == "fixed" and PROFILES["paper"].losses.orient_scale == "fixed"
+    cfg = dataclasses.replace(PROFILES["preview"], losses=dataclasses.replace(PROFILES["preview"].losses,
+                                                                              orient_scale="reliability"))
     curly = _coarse(tmp_path, {"backend": "grid", "curve": _curve([0.75] * 20)})
     out, info = orient_weight(cfg, "fine", curly)
     rho = 1 - 0.75 / CHANCE_DIR
@@ -81,11 +82,13 @@ def test_rule_entry_scales_w_orient_and_records_it(tmp_path):
 
 
 def test_missing_or_broken_metrics_name_the_file(tmp_path):
+    cfg = dataclasses.replace(PROFILES["preview"], losses=dataclasses.replace(PROFILES["preview"].losses,
+                                                                              orient_scale="reliability"))
     with pytest.raises(FileNotFoundError, match="metrics.json"):
-        orient_weight(PROFILES["preview"], "fine", tmp_path)
+        orient_weight(cfg, "fine", tmp_path)
     (tmp_path / "metrics.json").write_text("{not json")
     with pytest.raises(ValueError, match="metrics.json"):
-        orient_weight(PROFILES["preview"], "fine", tmp_path)
+        orient_weight(cfg, "fine", tmp_path)
 
 
 def test_config_key_errors():

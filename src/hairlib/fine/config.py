@@ -45,10 +45,14 @@ class LossConfig:
     With L_len as well: 56.9 straight, 27.2 curly (benchmarks/reports/make_run_preview_906985b/). On the
     Stage I of 28bf883 with w_prior 1e-4: straight 55.4 at 0.1 and 21.4 at 0.01, curly 27.6 and 34.2
     (benchmarks/reports/fine_ablation/). ``orient_scale`` scales it by Stage I's beta reliability."""
-    orient_scale: OrientScale = "reliability"
-    """'fixed': w_orient as given (the ``paper`` profile). 'reliability': w_orient x min(1, rho /
+    orient_scale: OrientScale = "fixed"
+    """'fixed': w_orient as given (every profile's default). 'reliability': w_orient x min(1, rho /
     orient_rho_full), rho = 1 - (Stage I's final L_dir) / (pi/4), read from ``coarse/metrics.json``
-    (hairlib.fine.reliability); a Stage I without an L_dir curve (the oracle) keeps w_orient."""
+    (hairlib.fine.reliability); a Stage I without an L_dir curve (the oracle) keeps w_orient.
+    'reliability' was preview's default until L_rgb was normalised per hair pixel; after that, on the
+    curly subject (rho 0.095, so w_orient 0.032), `fine` scored F(3/30) 24.5 / 24.2 at seeds 0 / 1
+    against 29.1 / 27.9 with w_orient 0.1 fixed (the straight subject's rho 0.39 gives 0.1 either way;
+    benchmarks/reports/fine_ablation/README.md)."""
     orient_rho_full: float = 0.3
     """the reliability rho that earns the full w_orient (our straight subject: 0.31-0.39; curly 0.03-0.11)."""
     w_silhouette: float = 1e-5

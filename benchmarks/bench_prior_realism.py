@@ -52,12 +52,6 @@ def sample_codes(D, n: int, c: int, *, steps: int, churn: float, temp: float, se
     return z * float(getattr(D, "latent_scale", 1.0))
 
 
-def stats_of(hairstyles, head, collider) -> dict:
-    from hairlib.prior.realism import realism_stats
-
-    return realism_stats(hairstyles, head, collider)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--prior-dir", type=Path, default=Path("results/prior"),
@@ -75,7 +69,8 @@ def main() -> int:
     torch.set_num_threads(2)
 
     from hairlib.head.template import template_head
-    from hairlib.prior.realism import CURVATURE_TOL, DEEP_DEPTH_M, INSIDE_MAX, LENGTH_TOL, realism_verdict
+    from hairlib.prior.realism import (CURVATURE_TOL, DEEP_DEPTH_M, INSIDE_MAX, LENGTH_TOL, realism_stats,
+                                       realism_verdict)
     from hairlib.prior.textures import TextureDataset, texture_to_random_strands
     from hairlib.prior.train_diffusion import load_diffusion, split_textures
     from hairlib.prior.vae import load_strand_vae
@@ -99,7 +94,7 @@ def main() -> int:
                                               grid_resolution=ds.resolution, seed=a.seed * 1000 + k))
         Zn = torch.as_tensor(np.asarray(Z, np.float32))
         ref_norms.append(float(Zn.norm(dim=0)[torch.as_tensor(ds.mask)].mean()))
-    ref = {**stats_of(refs, head, collider), "code_norm_mean": float(np.mean(ref_norms))}
+    ref = {**realism_stats(refs, head, collider), "code_norm_mean": float(np.mean(ref_norms))}
     # per-channel quantiles of the training codes on the scalp, in diffusion units
     lat = torch.as_tensor(np.stack([np.asarray(ds.texture(t), np.float32) for t in train_ids[:64]]))
     on = lat.permute(1, 0, 2, 3)[:, :, torch.as_tensor(ds.mask)].reshape(lat.shape[1], -1)
@@ -124,7 +119,7 @@ def main() -> int:
                                         grid_resolution=256, offset=(4, 4), seed=a.seed * 1000 + k)
               for k in range(a.samples)]
         wall = time.perf_counter() - t0
-        st = stats_of(hs, head, collider)
+        st = realism_stats(hs, head, collider)
         norm = float(z.norm(dim=1)[:, m].mean())
         row = {"setting": spec, "steps": steps, "churn": churn, "clip": clip, "temp": temp, **st,
                "code_norm_mean": norm, "wall_s": round(wall, 2), **realism_verdict(st, ref)}

@@ -133,9 +133,8 @@ def main() -> None:
         baseline_row(a, override(PROFILES["preview"], overrides, "fine"), overrides)
         return
     cfg = method_config(override(PROFILES["preview"], overrides, "fine"), a.method)
-    # w_orient scaled by Stage I's beta reliability exactly as the workflow's rule does (studies before
-    # 2026-12-24 21:40 UTC skipped this: on the curly subject they ran at w_orient 0.1 where the rule ran
-    # at 0.032; their study.json "config" shows orient_scale "reliability" with w_orient 0.1)
+    # w_orient as the workflow's rule sets it (orient_scale: reliability scales it by Stage I's beta);
+    # earlier studies skipped this step (benchmarks/reports/fine_ablation/README.md says which rows)
     cfg, _ = orient_weight(cfg, a.method, a.results / a.subject / "coarse")
     if a.eval_every % cfg.checkpoint_every:
         raise SystemExit(f"--eval-every {a.eval_every} must be a multiple of fine.checkpoint_every {cfg.checkpoint_every}")

@@ -25,13 +25,14 @@ INSIDE_MAX = 0.01
 DEEP_DEPTH_M = 0.002
 
 
-def realism_stats(hairstyles: Sequence[Any], head, collider) -> dict[str, float]:
+def realism_stats(hairstyles: Sequence[Any], head, collider, stats: Sequence[dict] | None = None) -> dict[str, float]:
     """Pooled realism figures of a list of StrandSets (world, metres, uniform point counts).
 
     Args:
         hairstyles: StrandSets rooted on ``head``'s scalp.
         head: the HeadModel (its ``meta['head_center']`` or vertex mean orients ``dir_out``).
         collider: a :class:`hairlib.synth.collision.BustCollider` of the bust.
+        stats: the hairstyles' :func:`hairlib.prior.sampler.strand_stats`, when the caller has them.
     Returns:
         ``length_mean_m``, ``curvature_mean``, ``dir_up_mean``, ``dir_out_mean``, ``inside_share``
         (points 1..L-1 inside the bust, mean over hairstyles), ``deep_share`` (deeper than 2 mm) and
@@ -41,14 +42,15 @@ def realism_stats(hairstyles: Sequence[Any], head, collider) -> dict[str, float]
 
     if not hairstyles:
         raise ValueError("hairlib.prior.realism: no hairstyles to measure")
-    centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
-    st = [strand_stats(s, centre) for s in hairstyles]
+    if stats is None:
+        centre = np.asarray(head.meta.get("head_center", head.v_template.mean(0)), np.float64)
+        stats = [strand_stats(s, centre) for s in hairstyles]
     inside, deep = [], []
     for s in hairstyles:
         pts = s.as_array()[:, 1:].reshape(-1, 3)
         inside.append(float(collider.inside(pts).mean()))
         deep.append(float((collider.signed_distance(pts) < -DEEP_DEPTH_M).mean()))
-    pool = {k: np.concatenate([s[k] for s in st]) for k in ("length", "curvature", "dir_up", "dir_out")}
+    pool = {k: np.concatenate([s[k] for s in stats]) for k in ("length", "curvature", "dir_up", "dir_out")}
     return {"length_mean_m": float(pool["length"].mean()), "curvature_mean": float(pool["curvature"].mean()),
             "dir_up_mean": float(pool["dir_up"].mean()), "dir_out_mean": float(pool["dir_out"].mean()),
             "inside_share": float(np.mean(inside)), "deep_share": float(np.mean(deep)),

@@ -314,7 +314,7 @@ def evaluate_diffusion(model: EDMPrecond, ds: TextureDataset, held_ids: np.ndarr
         a, b = np.concatenate([s[key] for s in st_s]), np.concatenate([s[key] for s in st_r])
         rows.append(("realism", f"{key} wasserstein", float(wasserstein_distance(a, b)), ""))
         rows.append(("realism", f"{key} mean (sample vs train)", float(a.mean()), float(b.mean())))
-    real_s, real_r = realism_stats(samples, head, collider), realism_stats(refs, head, collider)
+    real_s, real_r = realism_stats(samples, head, collider, st_s), realism_stats(refs, head, collider, st_r)
     verdict = realism_verdict(real_s, real_r)
     rows.append(("realism", "share of points 1..L-1 inside the bust (sample vs train)", real_s["inside_share"],
                  real_r["inside_share"]))

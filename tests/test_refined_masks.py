@@ -190,3 +190,35 @@ def test_render_loss_reads_the_refined_masks(tmp_path):
         from hairlib.profiles import stage_config
 
         stage_config("fine", "test", {"mask_source": "truth"}, "fine")
+
+
+def test_neural_renderer_starts_from_the_config_seed(tmp_path):
+    """The render loss's neural renderer is initialised from fine.seed, whatever the global RNG holds:
+    torch seeds its global generator afresh in every process, so an unseeded renderer made two runs
+    of one config two different fits (and a study unlike the rule)."""
+    from hairlib.fine.config import PROFILES as FINE
+    from hairlib.fine.render_loss import build_render_loss
+    from hairlib.io.scene import load_scene
+
+    root = cs.write_subject(tmp_path / "s", n_views=N_VIEWS, size=SIZE)
+    for i in range(N_VIEWS):
+        write_mask(root / "masks" / "hair" / f"{i:03d}.png", np.ones((SIZE, SIZE), bool))
+    coarse_dir = tmp_path / "coarse"
+    coarse_dir.mkdir()
+    _sphere_meshes()[1].export(coarse_dir / "bust.ply")
+    scene = load_scene(root / "scene")
+    c = FINE["test"]
+    assert c.losses.rgb
+
+    def weights(seed, global_seed):
+        torch.manual_seed(global_seed)
+        _, mods = build_render_loss(scene, root / "masks", coarse_dir, replace(c, render_resolution=SIZE, seed=seed),
+                                    1.0, torch.device("cpu"))
+        assert len(mods) == 1
+        return torch.cat([p.detach().flatten() for p in mods[0].parameters()])
+
+    state = torch.random.get_rng_state()
+    a, b, other = weights(0, 1), weights(0, 2), weights(1, 1)
+    assert torch.equal(a, b)
+    assert not torch.equal(a, other)
+    torch.random.set_rng_state(state)

@@ -131,6 +131,10 @@ def hair_mask_dir(cfg: FineConfig, masks_dir: str | Path | None, coarse_dir: str
     return Path(masks_dir) / "hair", "rule masks writes results/{subject}/masks/hair/"
 
 
+#: added to ``cfg.seed`` (times a prime) to seed the neural renderer's initial weights
+RENDERER_SEED_OFFSET = 7
+
+
 def build_render_loss(scene, masks_dir: str | Path | None, coarse_dir: str | Path, cfg: FineConfig,
                       scene_to_metres: float, device) -> tuple[RenderLoss, list[nn.Module]]:
     """The render loss of a subject: its images and hair masks at ``cfg.render_resolution`` (longest
@@ -168,7 +172,14 @@ def build_render_loss(scene, masks_dir: str | Path | None, coarse_dir: str | Pat
                torch.as_tensor(np.asarray(mesh.faces), dtype=torch.int64, device=device))
     else:
         raise ValueError(f"{bust}: missing bust mesh (the render loss's occluder)")
-    renderer = NeuralHairRenderer(cfg.appearance_channels, 4, 3).to(device) if cfg.losses.rgb else None
+    renderer = None
+    if cfg.losses.rgb:
+        # initialised from cfg.seed, not from the process's global RNG: torch seeds that afresh in
+        # every process, so an unseeded renderer made each rerun of the same config another fit
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(cfg.seed * 1_000_003 + RENDERER_SEED_OFFSET)
+            renderer = NeuralHairRenderer(cfg.appearance_channels, 4, 3)
+        renderer = renderer.to(device)
     loss = RenderLoss(cams, torch.as_tensor(np.stack(imgs), device=device), torch.as_tensor(np.stack(masks), device=device),
                       occ, renderer, cfg, 1.0 / scene_to_metres, cfg.seed)
     return loss, ([renderer] if renderer is not None else [])

@@ -141,8 +141,11 @@ class TextureConfig:
     """The diffusion prior's texture dataset (rule ``hairstyle_textures``): full procedural hairstyles
     encoded by the trained VAE (texel re-rooting needs density, not the VAE's 200 strands)."""
 
-    num_hairstyles: int = 40
-    """hairstyles grown (styles and lengths cycle; parting, clumping and noise drawn per hairstyle)."""
+    num_hairstyles: int = 120
+    """hairstyles grown (styles and lengths cycle; parting, clumping and noise drawn per hairstyle).
+    120 at preview: against 40, the same denoiser's samples are 1.15x as curly as the training set
+    instead of 1.27x, with 2.1 % of points inside the bust instead of 2.8 %
+    (benchmarks/reports/prior_capacity/README.md)."""
     num_strands: int = 3000
     """strands per hairstyle."""
     num_augment: int = 2
@@ -157,7 +160,7 @@ TEXTURE_SEED_BASE = 5_000_000
 
 TEXTURE_PROFILES: dict[str, TextureConfig] = {
     "test": TextureConfig(num_hairstyles=3, num_strands=1000, num_augment=1),
-    "preview": TextureConfig(num_hairstyles=40, num_strands=3000, num_augment=2),
+    "preview": TextureConfig(num_hairstyles=120, num_strands=3000, num_augment=2),
     "paper": TextureConfig(num_hairstyles=343, num_strands=10000, num_augment=4),
 }
 

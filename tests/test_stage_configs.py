@@ -94,7 +94,7 @@ def test_profile_values_of_the_trained_models():
     p = stage_config("diffusion_prior", "paper")
     assert (p.lr, p.warmup, p.betas, p.weight_decay, p.unet.num_blocks) == (1e-4, 0.99, (0.95, 0.999), 1e-3, 4)
     t = stage_config("hairstyle_textures", "preview")
-    assert (t.num_hairstyles, t.num_strands, t.num_augment) == (40, 3000, 2)
+    assert (t.num_hairstyles, t.num_strands, t.num_augment) == (120, 3000, 2)
     s = stage_config("segnet", "preview")
     assert (s.steps, s.input_size, s.channels, s.data.num_subjects, s.held_out_subjects) == (2000, 96, (16, 32, 48, 64), 30, 4)
     e = stage_config("evaluation", "test")

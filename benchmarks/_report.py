@@ -1,4 +1,4 @@
-"""Shared by the benchmark scripts: the machine a figure came from, timed loops, and writing the JSON report."""
+"""Shared by the benchmark scripts: the machine a figure came from, timed loops, ``--set`` overrides, and writing the JSON report."""
 
 from __future__ import annotations
 
@@ -37,3 +37,22 @@ def timed_calls(fn: Callable[[], Any], steps: int, max_seconds: float | None = N
     if sync is not None:
         sync()
     return n, time.perf_counter() - t0, time.process_time() - c0
+
+
+def parse_sets(items: list[str]) -> dict:
+    """``a.b=v`` strings to a nested dict of overrides (values parsed as JSON where they parse)."""
+    out: dict = {}
+    for item in items:
+        key, _, raw = item.partition("=")
+        if not _:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out

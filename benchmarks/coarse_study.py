@@ -21,8 +21,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import machine_info  # noqa: E402
-from fine_study import parse_sets  # noqa: E402
+from _report import machine_info, parse_sets  # noqa: E402
 
 
 def main() -> None:

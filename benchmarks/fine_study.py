@@ -27,27 +27,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import machine_info  # noqa: E402
+from _report import machine_info, parse_sets  # noqa: E402
 from fine_diagnosis import abs_cos_beta  # noqa: E402
-
-
-def parse_sets(items: list[str]) -> dict:
-    """``a.b=v`` strings to a nested dict of overrides (values parsed as JSON where they parse)."""
-    out: dict = {}
-    for item in items:
-        key, _, raw = item.partition("=")
-        if not _:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        node = out
-        parts = key.split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return out
 
 
 def beta_alignment(arr: np.ndarray, f_hair, every: int = 20) -> float:

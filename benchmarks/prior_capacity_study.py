@@ -24,30 +24,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _report import machine_info, write_json  # noqa: E402
-
-
-def parse_value(text: str):
-    """A --set value: JSON where it parses (numbers, lists, booleans), else the string."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def nested_overrides(sets: list[str]) -> dict:
-    """``["unet.model_channels=64", "steps=3000"]`` -> ``{"unet": {"model_channels": 64}, "steps": 3000}``."""
-    out: dict = {}
-    for item in sets:
-        if "=" not in item:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE")
-        key, value = item.split("=", 1)
-        node = out
-        *parents, leaf = key.split(".")
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = parse_value(value)
-    return out
+from _report import machine_info, parse_sets, write_json  # noqa: E402
 
 
 def link(src: Path, dst: Path) -> None:
@@ -78,7 +55,7 @@ def main() -> int:
     if not vae.is_file():
         raise SystemExit(f"{vae}: no strand VAE in --prior-dir")
     report = {"command": "python benchmarks/prior_capacity_study.py " + " ".join(sys.argv[1:]),
-              "prior_dir": str(a.prior_dir), "hairstyles": a.hairstyles, "overrides": nested_overrides(a.sets),
+              "prior_dir": str(a.prior_dir), "hairstyles": a.hairstyles, "overrides": parse_sets(a.sets),
               "machine": machine_info(), "seconds": {}}
     textures = a.out / "textures.npz"
     t0 = time.perf_counter()

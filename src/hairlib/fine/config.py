@@ -49,10 +49,8 @@ class LossConfig:
     """'fixed': w_orient as given (every profile's default). 'reliability': w_orient x min(1, rho /
     orient_rho_full), rho = 1 - (Stage I's final L_dir) / (pi/4), read from ``coarse/metrics.json``
     (hairlib.fine.reliability); a Stage I without an L_dir curve (the oracle) keeps w_orient.
-    'reliability' was preview's default until L_rgb was normalised per hair pixel; after that, on the
-    curly subject (rho 0.095, so w_orient 0.032), `fine` scored F(3/30) 24.5 / 24.2 / 24.8 at seeds 0-2
-    against 29.1 / 27.9 / 30.6 with w_orient 0.1 fixed (the straight subject's rho 0.39 gives 0.1 either way;
-    benchmarks/reports/fine_ablation/README.md)."""
+    'reliability' was preview's default until L_rgb was normalised per hair pixel; why it no longer is:
+    benchmarks/reports/fine_ablation/README.md, "L_rgb per hair pixel"."""
     orient_rho_full: float = 0.3
     """the reliability rho that earns the full w_orient (our straight subject: 0.31-0.39; curly 0.03-0.11)."""
     w_silhouette: float = 1e-5

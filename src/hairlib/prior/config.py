@@ -143,9 +143,7 @@ class TextureConfig:
 
     num_hairstyles: int = 120
     """hairstyles grown (styles and lengths cycle; parting, clumping and noise drawn per hairstyle).
-    120 at preview: against 40, the same denoiser's samples are 1.15x as curly as the training set
-    instead of 1.27x, with 2.1 % of points inside the bust instead of 2.8 %
-    (benchmarks/reports/prior_capacity/README.md)."""
+    Preview's 120 against 40: benchmarks/reports/prior_capacity/README.md."""
     num_strands: int = 3000
     """strands per hairstyle."""
     num_augment: int = 2

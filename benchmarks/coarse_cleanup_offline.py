@@ -8,6 +8,8 @@ changes, training untouched (the domain restriction needs the training data and 
 ``--hair-offset-mm d`` also moves f_hair's surface out by d (f - d) after the clean-up: the trade-off
 between coverage (GT strand points inside f_hair or within 2 mm of it) and the surface figures.
 ``--skip-components`` leaves the components alone (to score an offset on grids already cleaned).
+``--bust-extent-head`` grows f_bust to the fitted head mesh's box afterwards, as ``coarse.bust_extent: head``
+does at export (hairlib.coarse.export.extend_bust_to_head), and rewrites bust.ply.
 
 Writes OUT/{coarse,surface,eval}/ and OUT/study.json (the before / after metrics rows).
 """
@@ -34,6 +36,7 @@ def main() -> None:
     ap.add_argument("--bust-fraction", type=float, default=1.0)
     ap.add_argument("--hair-offset-mm", type=float, default=0.0)
     ap.add_argument("--skip-components", action="store_true")
+    ap.add_argument("--bust-extent-head", action="store_true")
     ap.add_argument("--before", type=Path, default=None,
                     help="metrics.json to report as 'before' (default: SUBJECT_DIR/eval/coarse/metrics.json)")
     a = ap.parse_args()
@@ -55,6 +58,17 @@ def main() -> None:
             z["sdf"], counts[name] = keep_components(z["sdf"], frac, h)
         if name == "hair" and a.hair_offset_mm:
             z["sdf"] = (z["sdf"] - a.hair_offset_mm * 1e-3).astype(np.float32)
+        if name == "bust" and a.bust_extent_head:
+            from hairlib.coarse.export import extend_bust_to_head, marching_cubes_mesh
+            from hairlib.head import scene_to_metres
+            from hairlib.io.meshes import read_mesh
+
+            head = read_mesh(R / "head" / "head.obj")
+            head.vertices = np.asarray(head.vertices) * scene_to_metres(R / "head")
+            z["sdf"], z["bbox_min"], z["bbox_max"], counts["bust_extent"] = extend_bust_to_head(
+                z["sdf"], z["bbox_min"], z["bbox_max"], head)
+            z["sdf"], counts["bust_extent"]["components"] = keep_components(z["sdf"], frac, h)
+            marching_cubes_mesh(z["sdf"], z["bbox_min"], z["bbox_max"]).export(a.out / "coarse" / "bust.ply")
         np.savez_compressed(f, **z)
     visible_surface(a.out / "coarse", R / "scene", R / "head", a.out / "surface",
                     json.loads((R / "surface" / "config.json").read_text()))

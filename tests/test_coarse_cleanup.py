@@ -63,3 +63,50 @@ def test_restrict_to_domain_empties_the_outside_only():
         restrict_to_domain(sdf, inside[:-1], 0.07)
     with pytest.raises(ValueError, match="min_fraction"):
         keep_components(sdf, 1.5, 0.1)
+
+
+def test_extend_bust_to_head_keeps_the_old_samples_and_fills_the_new_ones_with_the_mesh_sdf():
+    """A 0.07 m sphere centred 0.08 m below the centre of a 0.2 m cube: the grown grid holds the sphere's whole box at
+    the cube's voxel size, keeps the cube's samples where they were, and the new samples are the
+    sphere's signed distance (analytic answer, up to the icosphere's faceting)."""
+    import trimesh
+
+    from hairlib.coarse.export import extend_bust_to_head, marching_cubes_mesh
+
+    lo, hi, n = np.full(3, -0.1), np.full(3, 0.1), 21
+    centre, radius = np.array([0.0, -0.08, 0.0]), 0.07
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    sphere.apply_translation(centre)
+    a = np.linspace(-0.1, 0.1, n)
+    X = np.stack(np.meshgrid(a, a, a, indexing="ij"), -1)
+    old = (np.linalg.norm(X - centre, axis=-1) - radius).astype(np.float32) + 1.0  # marked: +1 m
+    sdf, lo2, hi2, info = extend_bust_to_head(old, lo, hi, sphere, pad_voxels=2)
+    voxel = 0.2 / (n - 1)
+    assert np.allclose((hi2 - lo2) / (np.array(sdf.shape) - 1), voxel)
+    assert np.all(lo2 <= sphere.bounds[0] - 2 * voxel + 1e-9) and np.all(hi2 >= sphere.bounds[1] + 2 * voxel - 1e-9)
+    # the cube already held x and z with room; only y grows, and only downwards
+    assert info["grown_voxels"] == {"x": [0, 0], "y": [7, 0], "z": [0, 0]}
+    assert sdf.shape == (n, n + 7, n) and info["new_points"] == n * 7 * n
+    assert np.array_equal(sdf[:, 7:, :], old)
+    a2 = [np.linspace(lo2[k], hi2[k], sdf.shape[k]) for k in range(3)]
+    Y = np.stack(np.meshgrid(*a2, indexing="ij"), -1)[:, :7, :]
+    truth = np.linalg.norm(Y - centre, axis=-1) - radius
+    assert np.abs(sdf[:, :7, :] - truth).max() < 1e-3  # icosphere facets: 2,562 vertices
+    assert (sdf[:, :7, :] < 0).any() and (sdf[:, :7, :] > 0).any()
+    # the joined grid is one closed surface once the old samples are the sphere's too
+    joined, _, _, _ = extend_bust_to_head(old - 1.0, lo, hi, sphere, pad_voxels=2)
+    mesh = marching_cubes_mesh(joined, lo2, hi2)
+    vol = 4 / 3 * np.pi * radius ** 3
+    assert mesh.is_watertight and abs(mesh.volume - vol) < 0.05 * vol
+
+
+def test_bust_extent_head_needs_the_grid_backend_with_the_head_prior():
+    from dataclasses import replace
+
+    from hairlib.coarse.config import PROFILES
+
+    for bad in ({"backend": "mlp"}, {"bust_init": "sphere"}):
+        with pytest.raises(ValueError, match="coarse.bust_extent"):
+            replace(PROFILES["preview"], **bad).validate()
+    replace(PROFILES["preview"], bust_init="sphere", bust_extent="domain").validate()
+    assert PROFILES["paper"].bust_extent == "domain" and PROFILES["preview"].bust_extent == "head"

@@ -155,6 +155,13 @@ class CoarseConfig:
     training run's key."""
     min_component_bust: float = 1.0
     """the same for f_bust (1.0: the largest component only: the bust is one solid)."""
+    bust_extent: Literal["domain", "head"] = "head"
+    """the box the exported f_bust (``bust_sdf.npz``, ``bust.ply``) covers: 'domain', the reconstruction
+    cube only; 'head', the cube grown (same voxel size) to hold the fitted head mesh's box as well, with
+    f_bust there the head mesh's signed distance, the prior f_bust starts from and keeps wherever no
+    ray reaches. The cube of head and hair cuts the shoulders off, while the images show them (the GT
+    oracle's bust grid covers the whole GT bust too). Needs ``backend: grid`` with ``bust_init: head``,
+    so that the trained grid meets the prior at the cube's faces. Not part of the training run's key."""
     render_stride: int = 1
     """validation renders every ``render_stride`` pixels."""
     checkpoint_every: int = 100
@@ -210,6 +217,11 @@ class CoarseConfig:
             bad("holdout", f"distinct view indices >= 0, got {list(self.holdout)}")
         if self.val_every < 0 or (self.val_every and self.val_every % self.log_every):
             bad("val_every", f"must be 0 or a multiple of log_every ({self.log_every}), got {self.val_every}")
+        if self.bust_extent not in ("domain", "head"):
+            bad("bust_extent", f"'domain' or 'head', got {self.bust_extent!r}")
+        if self.bust_extent == "head" and (self.backend != "grid" or self.bust_init != "head"):
+            bad("bust_extent", f"'head' needs backend 'grid' and bust_init 'head' (got {self.backend!r}, "
+                               f"{self.bust_init!r}): elsewhere f_bust does not meet the head prior at the cube's faces")
         if self.mlp_skip < 0 or self.mlp_skip >= self.mlp_layers:
             bad("mlp_skip", f"must be in [0, mlp_layers), got {self.mlp_skip}")
 
@@ -251,6 +263,7 @@ PAPER = replace(
     checkpoint_every=5000, log_every=500, val_every=25_000, carve=False, grid_res=(96, 256),
     grid_upsample_at=(0.2,), feature_res=128, feature_dim=12, colour_hidden=128, colour_layers=3,
     head_samples=4096, dir_start=0.0, holdout=(), render_stride=1, chunk=4096, inv_s_floor_end=0.0, bound_scale=1.0,
+    bust_extent="domain",
 )
 
 PROFILES = {"test": TEST, "preview": PREVIEW, "paper": PAPER}

@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -45,6 +46,7 @@ class CoarseData:
             head``, grid backend); None otherwise.
         centre: (3,) metres, radius: metres (unit frame -> world).
         dropped: view name -> reason.
+        head_mesh: the fitted head mesh (trimesh.Trimesh, world frame, metres), or None.
     """
 
     names: list[str]
@@ -65,6 +67,7 @@ class CoarseData:
     radius: float
     dropped: dict[str, str] = field(default_factory=dict)
     head_sdf: torch.Tensor | None = None
+    head_mesh: Any = None
 
     def to_world(self, x: np.ndarray) -> np.ndarray:
         """(..., 3) unit-frame points -> world metres."""
@@ -140,27 +143,33 @@ def _head_samples(mesh, centre: np.ndarray, radius: float, n: int, res: int, see
     return pts.astype(np.float32), nrm.astype(np.float32), np.asarray(inside).reshape(res, res, res)
 
 
+def mesh_signed_distance(mesh, points: np.ndarray, spacing: float) -> np.ndarray:
+    """(N,) float32 signed distance (the mesh's units, negative inside) of (N, 3) ``points`` to ``mesh``:
+    the distance to the surface (:class:`hairlib.surface.distance.MeshDistance`, surface samples
+    ``spacing`` apart), signed by ray-parity containment (watertight) or by the nearest face normal."""
+    from hairlib.surface.distance import MeshDistance
+
+    X = np.asarray(points, np.float64).reshape(-1, 3)
+    d = MeshDistance(mesh, spacing=spacing, k=8)(X)
+    if mesh.is_watertight:
+        inside = mesh.contains(X)
+    else:
+        from scipy.spatial import cKDTree
+
+        _, j = cKDTree(mesh.triangles_center).query(X, workers=1)
+        inside = ((X - mesh.triangles_center[j]) * mesh.face_normals[j]).sum(-1) < 0
+    return np.where(inside, -d, d).astype(np.float32)
+
+
 def head_sdf_grid(mesh, centre: np.ndarray, radius: float, res: int) -> np.ndarray:
     """(res, res, res) float32 signed distance (unit frame, negative inside) to ``mesh`` (metres) at the
-    points of [-1, 1]^3 (i along x): the distance to the surface (:class:`hairlib.surface.distance.
-    MeshDistance`), signed by ray-parity containment (watertight) or by the nearest face normal."""
+    points of [-1, 1]^3 (i along x), by :func:`mesh_signed_distance`."""
     import trimesh
-
-    from hairlib.surface.distance import MeshDistance
 
     m = trimesh.Trimesh((np.asarray(mesh.vertices) - centre) / radius, np.asarray(mesh.faces), process=False)
     a = np.linspace(-1, 1, res)
     X = np.stack(np.meshgrid(a, a, a, indexing="ij"), -1).reshape(-1, 3)
-    md = MeshDistance(m, spacing=1.0 / res, k=8)
-    d = md(X)
-    if m.is_watertight:
-        inside = m.contains(X)
-    else:
-        from scipy.spatial import cKDTree
-
-        _, j = cKDTree(m.triangles_center).query(X, workers=1)
-        inside = ((X - m.triangles_center[j]) * m.face_normals[j]).sum(-1) < 0
-    return np.where(inside, -d, d).reshape(res, res, res).astype(np.float32)
+    return mesh_signed_distance(m, X, 1.0 / res).reshape(res, res, res)
 
 
 def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_dir: str | Path,
@@ -217,4 +226,4 @@ def load_coarse_data(scene_dir: str | Path, masks_dir: str | Path, orientation_d
         hair=stack("hair"), bust=stack("bust"), person=person, angle=stack("angle"), conf=stack("conf"),
         head_pts=torch.as_tensor(hp, device=device), head_normals=torch.as_tensor(hn, device=device),
         head_inside=torch.as_tensor(inside, device=device), hull=hull, centre=centre, radius=float(radius),
-        dropped=dropped, head_sdf=head_sdf)
+        dropped=dropped, head_sdf=head_sdf, head_mesh=mesh)

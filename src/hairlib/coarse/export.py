@@ -5,6 +5,7 @@ marching-cubes meshes, validation renders and held-out mask IoU.
 from __future__ import annotations
 
 import logging
+import time
 from pathlib import Path
 
 import numpy as np
@@ -44,16 +45,17 @@ def sample_fields(fields: CoarseFields, res: int, chunk: int = 65536) -> tuple[n
 
 
 def marching_cubes_mesh(sdf: np.ndarray, bbox_min: np.ndarray, bbox_max: np.ndarray):
-    """Zero level set of a grid (world frame) as a trimesh.Trimesh, or None when there is none."""
+    """Zero level set of a grid (world frame, metres; negative inside) as a trimesh.Trimesh, faces wound
+    so that normals point out of the volume (skimage's 'descent' winding, as
+    :func:`hairlib.surface.isosurface.sdf_mesh`), or None when there is none."""
     import trimesh
     from skimage.measure import marching_cubes
 
     if not (sdf.min() < 0 < sdf.max()):
         return None
-    spacing = (bbox_max - bbox_min) / (np.array(sdf.shape) - 1)
-    v, f, _, _ = marching_cubes(sdf, level=0.0, spacing=tuple(float(s) for s in spacing))
-    # skimage's faces wind for a field that grows inwards; ours is negative inside: flip
-    return trimesh.Trimesh(v + bbox_min, f[:, ::-1], process=False)
+    spacing = (np.asarray(bbox_max, np.float64) - bbox_min) / (np.array(sdf.shape) - 1)
+    v, f, _, _ = marching_cubes(sdf, level=0.0, spacing=tuple(float(s) for s in spacing), gradient_direction="descent")
+    return trimesh.Trimesh(v + bbox_min, f, process=False)
 
 
 def domain_mask(data: CoarseData, cfg: CoarseConfig, res: int) -> np.ndarray:
@@ -99,21 +101,73 @@ def clean_grids(sh: np.ndarray, sb: np.ndarray, data: CoarseData, cfg: CoarseCon
     return sh, sb, info
 
 
+def extend_bust_to_head(sdf: np.ndarray, lo: np.ndarray, hi: np.ndarray, mesh,
+                        pad_voxels: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """Grow a bust grid to hold ``mesh``'s box, keeping its voxel size (``CoarseConfig.bust_extent: head``).
+
+    Args:
+        sdf: (Nx, Ny, Nz) f_bust, metres (negative inside), sampled over [lo, hi] (world, metres).
+        lo, hi: (3,) the grid's corners.
+        mesh: the fitted head mesh (trimesh.Trimesh, world frame, metres).
+        pad_voxels: voxels of room kept around the mesh's box.
+    Returns:
+        the grown grid, its corners (lo', hi'), and ``{"grown_voxels": {axis: [below, above]}, "new_points"}``.
+        The old samples are kept as they are (the grown grid holds them at the same points); every new
+        sample is the mesh's signed distance (:func:`hairlib.coarse.data.mesh_signed_distance`).
+    """
+    from .data import mesh_signed_distance
+
+    sdf = np.asarray(sdf, np.float32)
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    n = np.array(sdf.shape)
+    voxel = (hi - lo) / (n - 1)
+    mlo, mhi = np.asarray(mesh.bounds[0]) - pad_voxels * voxel, np.asarray(mesh.bounds[1]) + pad_voxels * voxel
+    below = np.ceil(np.maximum(lo - mlo, 0) / voxel - 1e-9).astype(int)
+    above = np.ceil(np.maximum(mhi - hi, 0) / voxel - 1e-9).astype(int)
+    lo2, hi2 = lo - below * voxel, hi + above * voxel
+    shape = tuple(int(v) for v in n + below + above)
+    out = np.empty(shape, np.float32)
+    old = np.zeros(shape, bool)
+    sl = tuple(slice(int(b), int(b + k)) for b, k in zip(below, n))
+    old[sl] = True
+    out[sl] = sdf
+    new = ~old
+    if new.any():
+        idx = np.nonzero(new)
+        X = lo2 + np.stack(idx, -1) * voxel
+        out[idx] = mesh_signed_distance(mesh, X, float(voxel.min()))
+    info = {"grown_voxels": {ax: [int(b), int(a)] for ax, b, a in zip("xyz", below, above)}, "new_points": int(new.sum())}
+    return out, lo2, hi2, info
+
+
 def export_fields(fields: CoarseFields, data: CoarseData, cfg: CoarseConfig, out_dir: Path) -> dict:
     """Write hair_sdf.npz (with ``orientation``), bust_sdf.npz, hair.ply, bust.ply into ``out_dir``,
-    after the clean-up of :func:`clean_grids`."""
+    after the clean-up of :func:`clean_grids` and, with ``cfg.bust_extent`` 'head', f_bust grown to hold
+    the fitted head mesh (:func:`extend_bust_to_head`)."""
+    from .cleanup import keep_components
+
     sh, sb, beta = sample_fields(fields, cfg.export_resolution)
     sh, sb, cleanup = clean_grids(sh, sb, data, cfg)
     r, c = data.radius, data.centre
     lo, hi = c - r, c + r
+    sb, lo_b, hi_b = sb * r, lo, hi
+    if cfg.bust_extent == "head":
+        if data.head_mesh is None:
+            raise ValueError("coarse: config key 'coarse.bust_extent' is 'head' but no head mesh was loaded")
+        t0 = time.perf_counter()
+        sb, lo_b, hi_b, ext = extend_bust_to_head(sb, lo, hi, data.head_mesh)
+        sb, comp = keep_components(sb, cfg.min_component_bust, float(((hi - lo) / (cfg.export_resolution - 1)).min()))
+        cleanup["bust_extent"] = {**ext, "components": comp, "seconds": round(time.perf_counter() - t0, 2)}
+        log.info("coarse: f_bust grown to the head mesh's box by %s voxels (%d new samples, %.1f s)",
+                 ext["grown_voxels"], ext["new_points"], time.perf_counter() - t0)
     save_grid(out_dir / "hair_sdf.npz", sh * r, lo, hi, orientation=beta)
-    save_grid(out_dir / "bust_sdf.npz", sb * r, lo, hi)
+    save_grid(out_dir / "bust_sdf.npz", sb, lo_b, hi_b)
     info: dict = {"cleanup": cleanup}
-    for name, g in (("hair", sh), ("bust", sb)):
-        mesh = marching_cubes_mesh(g * r, lo, hi)
+    for name, g, a, b in (("hair", sh * r, lo, hi), ("bust", sb, lo_b, hi_b)):
+        mesh = marching_cubes_mesh(g, a, b)
         if mesh is None:
             raise ValueError(f"coarse: the {name} SDF has no zero level set inside the bounding sphere "
-                             f"(min {g.min() * r:.4g} m, max {g.max() * r:.4g} m): training failed")
+                             f"(min {g.min():.4g} m, max {g.max():.4g} m): training failed")
         tmp = out_dir / f".{name}.tmp.ply"
         mesh.export(tmp)
         tmp.replace(out_dir / f"{name}.ply")

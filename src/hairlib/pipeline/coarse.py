@@ -32,7 +32,7 @@ def _run_key(cfg, inputs: list[Path]) -> str:
     # the refined-mask and export clean-up settings act after training: fixed here so that changing
     # them does not retrain
     trained = replace(cfg, write_refined_masks=True, refined_mask_stride=1, export_domain=True,
-                      min_component_hair=0.01, min_component_bust=1.0)
+                      min_component_hair=0.01, min_component_bust=1.0, bust_extent="head")
     h = hashlib.sha256(f"{config_hash(trained)}|{package_hash('hairlib.coarse')}".encode())
     for root in inputs:
         files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root]

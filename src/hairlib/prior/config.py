@@ -201,10 +201,11 @@ class DiffusionConfig:
     """steps between curve entries and divergence-guard checks."""
     num_samples: int = 4
     """sampled hairstyles written to ``samples/`` (``.hair`` and a preview PNG each)."""
-    realism_samples: int = 16
+    realism_samples: int = 48
     """hairstyles sampled for the report's realism figures (the first ``num_samples`` of them are the
-    written ones). 4 samples against 4 training textures reported the samples 2.9x too long; against
-    all 108 training textures, 16 samples of the same prior are 1.05x (benchmarks/reports/prior_realism_d777f67.md)."""
+    written ones). Few samples make the figures noisy: 16 of them put one prior's curvature ratio outside
+    the 25 % target where 48 put it inside (benchmarks/reports/prior_capacity/README.md); 48 cost about
+    45 s of sampling at preview."""
     realism_references: int = 0
     """training textures decoded as the realism reference (0: all of them)."""
     sample_steps: int = 18

@@ -60,6 +60,22 @@ def strand_vae(dataset_npz: str | Path, out_pt: str | Path, config: Any, *, devi
     return out_pt
 
 
+def texture_hairstyle_params(cfg) -> list:
+    """The :class:`hairlib.synth.hairstyle.HairstyleParams` of rule ``hairstyle_textures``'s hairstyles,
+    in order: styles and lengths cycle, parting, clumping and noise are drawn from ``cfg.seed``
+    (a :class:`hairlib.prior.config.TextureConfig`)."""
+    from ..prior.config import TEXTURE_SEED_BASE
+    from ..synth.hairstyle import HairstyleParams
+
+    seed = int(cfg.seed)
+    rng = np.random.default_rng(TEXTURE_SEED_BASE + seed)
+    styles, lengths, partings = ("straight", "wavy", "curly"), ("short", "medium", "long"), ("none", "center", "left", "right")
+    return [HairstyleParams(style=styles[k % 3], length=lengths[(k // 3) % 3], parting=partings[int(rng.integers(4))],
+                            num_strands=int(cfg.num_strands), clumping=float(rng.uniform(0, 0.8)),
+                            noise=float(rng.uniform(0, 0.8)), seed=TEXTURE_SEED_BASE + 1000 * seed + k)
+            for k in range(int(cfg.num_hairstyles))]
+
+
 def hairstyle_textures(vae_pt: str | Path, out_npz: str | Path, config: Any, *, device: Any = "auto",
                        threads: int | None = None) -> Path:
     """Rule ``hairstyle_textures``: latent scalp textures of procedural hairstyles (with
@@ -72,24 +88,19 @@ def hairstyle_textures(vae_pt: str | Path, out_npz: str | Path, config: Any, *, 
 
     from ..device import configure_torch
     from ..head.template import template_head
-    from ..prior.config import TEXTURE_SEED_BASE, TextureConfig
+    from ..prior.config import TextureConfig
     from ..prior.textures import build_texture_dataset
     from ..prior.vae import load_strand_vae
     from ..stage_config import write_config
-    from ..synth.hairstyle import HairstyleParams, generate_hairstyle
+    from ..synth.hairstyle import generate_hairstyle
 
     cfg = resolve_config(config, TextureConfig, "hairstyle_textures")
     dev = configure_torch(device, threads)
     seed = int(cfg.seed)
-    rng = np.random.default_rng(TEXTURE_SEED_BASE + seed)
     head = template_head()
-    styles, lengths, partings = ("straight", "wavy", "curly"), ("short", "medium", "long"), ("none", "center", "left", "right")
     hairstyles = []
     t0 = time.perf_counter()
-    for k in range(int(cfg.num_hairstyles)):
-        params = HairstyleParams(style=styles[k % 3], length=lengths[(k // 3) % 3], parting=partings[int(rng.integers(4))],
-                                 num_strands=int(cfg.num_strands), clumping=float(rng.uniform(0, 0.8)),
-                                 noise=float(rng.uniform(0, 0.8)), seed=TEXTURE_SEED_BASE + 1000 * seed + k)
+    for k, params in enumerate(texture_hairstyle_params(cfg)):
         hairstyles.append(generate_hairstyle(head, params).as_array())
         log.info("hairstyle %d/%d (%s, %s) grown; %.0f s so far", k + 1, cfg.num_hairstyles, params.style,
                  params.length, time.perf_counter() - t0)

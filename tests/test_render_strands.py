@@ -118,6 +118,17 @@ def test_per_strand_features_and_occluder():
     occ_f = torch.tensor([[0, 1, 2], [0, 2, 3]])
     hidden = render_strands(strands, cam, (32, 32), 0.03, feats, occluder=(occ_v, occ_f))
     assert float(hidden.silhouette[rb, 16]) == 0.0 and float(hidden.silhouette[ra, 16]) > 0.99
+    # the occluder's depth map, rasterised once, hides exactly what the mesh hides
+    from hairlib.render.raster import occluder_depth_map
+
+    depth = occluder_depth_map(occ_v, occ_f, cam, (32, 32))
+    cached = render_strands(strands, cam, (32, 32), 0.03, feats, occluder=depth)
+    assert torch.equal(cached.silhouette, hidden.silhouette) and torch.equal(cached.features, hidden.features)
+    o_mesh = render_orientations(strands, cam, (32, 32), 0.03, occluder=(occ_v, occ_f))
+    o_depth = render_orientations(strands, cam, (32, 32), 0.03, occluder=depth)
+    assert torch.equal(o_mesh.channels, o_depth.channels) and float(o_mesh.mask[rb, 16]) == 0.0
+    with pytest.raises(ValueError, match="occluder_depth must be"):
+        render_strands(strands, cam, (32, 32), 0.03, feats, occluder=depth[:16])
     with pytest.raises(ValueError, match="features"):
         render_strands(strands, cam, (32, 32), 0.03, torch.ones(3, 2, dtype=torch.float64))
 

@@ -49,6 +49,18 @@ class RenderLoss:
         self.cams, self.images, self.masks, self.occluder = cams, images, masks, occluder
         self.renderer, self.cfg, self.to_scene = renderer, cfg, float(to_scene)
         self.order = torch.randperm(len(images), generator=torch.Generator().manual_seed(seed))
+        self._occluder_depth: dict[int, torch.Tensor] = {}
+
+    def occluder_depth(self, v: int, cam, size: tuple[int, int]) -> torch.Tensor | None:
+        """(H, W) depth map of the bust in view ``v``, rasterised once per view: the bust and the
+        cameras do not change during a fit (:func:`hairlib.render.raster.occluder_depth_map`)."""
+        from hairlib.render.raster import occluder_depth_map
+
+        if self.occluder is None:
+            return None
+        if v not in self._occluder_depth:
+            self._occluder_depth[v] = occluder_depth_map(self.occluder[0], self.occluder[1], cam, size)
+        return self._occluder_depth[v]
 
     def view(self, step: int) -> int:
         """The training view of iteration ``step`` (a seeded cycle over all views: resumable)."""
@@ -68,14 +80,15 @@ class RenderLoss:
         H, W = self.images.shape[1:3]
         cam = camera_for_size(self.cams[v:v + 1], (H, W))
         half = 0.5 * self.cfg.strand_width * self.to_scene
-        occ = {} if self.occluder is None else {"occluder": self.occluder}
+        depth = self.occluder_depth(v, cam, (H, W))
+        occ = {} if depth is None else {"occluder": depth}
         if self.cfg.render_mode == "soft":
             out = render_strands(s, cam, (H, W), half, za, faces_per_pixel=16, blur_radius=1e-4, sigma=1e-5,
                                  gamma=1e-5, **occ)
             sil, app = out.silhouette, out.features * out.silhouette[..., None]
         else:
             verts, faces, face_strand, _ = strand_quads(s, cam, half)
-            kw = {} if self.occluder is None else {"occluder_verts": self.occluder[0], "occluder_faces": self.occluder[1]}
+            kw = {} if depth is None else {"occluder_depth": depth}
             out = hard_rasterize(verts, faces, cam, (H, W), features=za[face_strand], features_on="face", **kw)
             sil, app = out.silhouette, out.features
         result = {"silhouette": sil, "appearance": app}

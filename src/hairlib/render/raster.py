@@ -150,6 +150,22 @@ def occluder_depth_map(occluder_verts: torch.Tensor, occluder_faces: torch.Tenso
     return zb[:, 0].view(H, W)
 
 
+def _occluder(verts: torch.Tensor | None, faces: torch.Tensor | None, depth: torch.Tensor | None, cam: CameraBatch,
+              size: tuple[int, int], max_pairs: int, name: str) -> torch.Tensor | None:
+    """The (H, W) occluder depth of a raster call: ``depth`` as given, or the mesh's depth map, or None."""
+    if depth is not None:
+        if verts is not None or faces is not None:
+            raise ValueError(f"{name}: pass occluder_depth or occluder_verts / occluder_faces, not both")
+        if tuple(depth.shape) != tuple(size):
+            raise ValueError(f"{name}: occluder_depth must be {tuple(size)}, got {tuple(depth.shape)}")
+        return depth
+    if verts is None and faces is None:
+        return None
+    if verts is None or faces is None:
+        raise ValueError(f"{name}: pass both occluder_verts and occluder_faces")
+    return occluder_depth_map(verts, faces, cam, size, max_pairs)
+
+
 def _gather_pairs(verts, faces, cam, H, W, face_idx, perspective_correct, clip, inside_edges=None,
                   compiled=False):
     """Differentiable per-(pixel, slot) geometry for the valid slots of ``face_idx`` (HW, K):
@@ -227,6 +243,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
                    faces_per_pixel: int = 16, blur_radius: float = 1e-4, sigma: float = 1e-5, gamma: float = 1e-5,
                    features: torch.Tensor | None = None, features_on: Literal["auto", "face", "vertex"] = "auto",
                    occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
+                   occluder_depth: torch.Tensor | None = None,
                    background: torch.Tensor | None = None, znear: float = 0.1, zfar: float = 10.0,
                    perspective_correct: bool = False, inside_edges: torch.Tensor | None = None,
                    feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20,
@@ -248,6 +265,8 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
             'face') or vertex ('vertex'), e.g. the strand of each face: ``features`` is then any
             (R, C) table and no (F, C) copy is made.
         occluder_verts, occluder_faces: optional opaque mesh (world frame) that hides faces behind it.
+        occluder_depth: instead of the mesh, its :func:`occluder_depth_map` for this camera and size,
+            (H, W): a mesh and views that do not change need it once per view, not once per call.
         background: (C,) feature of the background (zeros by default).
         znear, zfar: depth range of z_inv, scene units (official: 0.1, 10).
         perspective_correct: perspective-correct barycentrics (off in the official rasteriser).
@@ -271,11 +290,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
                                feature_index)
     C = 0 if feats is None else feats.shape[1]
     ndc_per_px = 2.0 / min(H, W)
-    occ = None
-    if occluder_verts is not None or occluder_faces is not None:
-        if occluder_verts is None or occluder_faces is None:
-            raise ValueError("soft_rasterize: pass both occluder_verts and occluder_faces")
-        occ = occluder_depth_map(occluder_verts, occluder_faces, cam, (H, W), max_pairs)
+    occ = _occluder(occluder_verts, occluder_faces, occluder_depth, cam, (H, W), max_pairs, "soft_rasterize")
     K, HW = faces_per_pixel, H * W
     with torch.no_grad():
         uv0, z0 = _project(verts_world.detach(), cam)
@@ -322,6 +337,7 @@ def soft_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
 def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBatch, image_size: tuple[int, int], *,
                    features: torch.Tensor | None = None, features_on: Literal["auto", "face", "vertex"] = "auto",
                    occluder_verts: torch.Tensor | None = None, occluder_faces: torch.Tensor | None = None,
+                   occluder_depth: torch.Tensor | None = None,
                    background: torch.Tensor | None = None, perspective_correct: bool = False,
                    feature_index: torch.Tensor | None = None, max_pairs: int = 1 << 20) -> RasterOutput:
     """Hard z-buffer rasterisation (K = 1, no blur): per pixel the nearest face containing its
@@ -335,11 +351,7 @@ def hard_rasterize(verts_world: torch.Tensor, faces: torch.Tensor, cam: CameraBa
     feats, on = _face_features(features, faces.shape[0], verts_world.shape[0], features_on, "hard_rasterize",
                                feature_index)
     C = 0 if feats is None else feats.shape[1]
-    occ = None
-    if occluder_verts is not None or occluder_faces is not None:
-        if occluder_verts is None or occluder_faces is None:
-            raise ValueError("hard_rasterize: pass both occluder_verts and occluder_faces")
-        occ = occluder_depth_map(occluder_verts, occluder_faces, cam, (H, W), max_pairs)
+    occ = _occluder(occluder_verts, occluder_faces, occluder_depth, cam, (H, W), max_pairs, "hard_rasterize")
     HW = H * W
     with torch.no_grad():
         uv0, z0 = _project(verts_world.detach(), cam)

@@ -24,8 +24,11 @@ ORIENTATION_CHANNELS = ("theta_over_pi", "cos_pos", "sin", "cos_neg")
 
 
 def _occluder_args(occluder):
+    """Raster keyword arguments of an occluder: (verts, faces), or its precomputed (H, W) depth map."""
     if occluder is None:
         return {}
+    if torch.is_tensor(occluder):
+        return {"occluder_depth": occluder}
     verts, faces = occluder
     return {"occluder_verts": verts, "occluder_faces": faces}
 
@@ -43,7 +46,8 @@ def render_strands(strands: torch.Tensor, cam: CameraBatch, image_size: tuple[in
         half_width: ribbon half width, scene units (official: 0.0005 m).
         features: (N, L, C) per strand point (interpolated along and across the ribbon) or
             (N, C) per strand (constant on its faces); None for silhouette and depth only.
-        occluder: optional (verts (V, 3), faces (F, 3)) opaque mesh, world frame (the bust).
+        occluder: optional (verts (V, 3), faces (F, 3)) opaque mesh, world frame (the bust), or its
+            (H, W) :func:`hairlib.render.raster.occluder_depth_map` for this camera and size.
         outline: measure inside distances to the ribbon outline (no seams at quad diagonals
             and segment joints, :func:`strand_inside_edges`); False: PyTorch3D's per-triangle edges.
         soft_kwargs: passed to :func:`soft_rasterize` (faces_per_pixel, blur_radius, sigma, gamma,

@@ -69,8 +69,10 @@ class CoarseConfig:
     0.825 -> 0.861, bust 0.579 -> 0.723. The paper profile keeps the scene's sphere (1.0)."""
 
     # ------------------------------------------------------------------ grid backend
-    grid_res: tuple[int, ...] = (48, 96)
-    """SDF grid resolutions, coarse to fine (grid backend)."""
+    grid_res: tuple[int, ...] = (48, 128)
+    """SDF grid resolutions, coarse to fine (grid backend). Preview ends at 128 (4.3 mm voxels in the
+    synthetic subjects' cube, 5.7 mm at 96): the visible surface and the coverage gain far more than the
+    masks lose, for about twice the training time (benchmarks/reports/coarse_study/README.md)."""
     grid_upsample_at: tuple[float, ...] = (0.3,)
     """fractions of ``iterations`` at which the grids move to the next resolution."""
     feature_dim: int = 8

@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 
 from hairlib.coarse.evaluate import (
     COLUMNS, bust_chamfer_mm, coverage, first_layer_zbuffers, mask_ious, orientation_median_deg,
-    strand_points_tangents, surface_recall_precision, tightness, visible_in_depth, write_coarse_table,
+    projected_beta_angles, strand_points_tangents, surface_recall_precision, tightness, visible_in_depth, write_coarse_table,
 )
 from hairlib.coarse.grids import SDFGrid
 from hairlib.geometry.rigs import intrinsics, look_at
@@ -110,6 +110,26 @@ def test_orientation_error_is_undirected():
     tan[::2] *= -1  # flipped tangents are the same orientation
     assert orientation_median_deg(g, p, tan) == pytest.approx(30.0, abs=0.1)
     assert math.isnan(orientation_median_deg(sphere_grid(), p, tan))  # no beta: NaN, not a number made up
+
+
+def test_projected_beta_angle_in_the_shared_image_convention():
+    """beta along world x seen from +z (camera up +y): a horizontal image line, pi/2 in the convention
+    (0 = image vertical); along world y: vertical, 0; along the viewing axis: radial."""
+    cam = camera((0.0, 0.0, 0.7), size=64)
+    rows, cols = np.array([20, 32, 40]), np.array([30, 32, 25])
+    depth = np.full((64, 64), 0.7)
+    for beta, want in (((1.0, 0.0, 0.0), math.pi / 2), ((0.0, 1.0, 0.0), 0.0)):
+        a = projected_beta_angles(sphere_grid(orientation=np.array(beta, np.float32)), cam, rows, cols, depth)
+        err = np.minimum(np.mod(np.abs(a - want), math.pi), math.pi - np.mod(np.abs(a - want), math.pi))
+        assert np.degrees(err).max() < 1.0, (beta, a)
+    diag = projected_beta_angles(sphere_grid(orientation=np.array([1.0, -1.0, 0.0], np.float32) / math.sqrt(2)),
+                                 cam, rows[1:2], cols[1:2], depth)
+    assert diag[0] == pytest.approx(math.pi / 4, abs=0.02)  # world x right, -y = image down: top-left to bottom-right
+    # along the viewing axis the projection is the radial line through the principal point (perspective)
+    along = projected_beta_angles(sphere_grid(orientation=np.array([0.0, 0.0, 1.0], np.float32)), cam,
+                                  rows[2:], cols[2:], depth)
+    radial = math.atan2(cols[2] - cam.K[0, 2], rows[2] - cam.K[1, 2]) % math.pi  # (dx, dy) = (sin a, cos a)
+    assert along[0] == pytest.approx(radial, abs=0.02)
 
 
 def test_bust_chamfer_of_two_concentric_spheres():
@@ -279,6 +299,7 @@ def test_evaluate_coarse_end_to_end_on_a_perfect_backend(tmp_path):
     assert m["surface_recall"] > 0.95 and m["surface_precision"] > 0.9
     assert 0.0 <= m["tightness"] < 0.1
     assert math.isnan(m["gabor_median_deg"])
+    assert details["orient_projected_median_deg"] < 3.0  # radial beta against radial strands, per view
     out = write_metrics(m, tmp_path / "eval" / "metrics.json", details)
     saved = json.loads(out.read_text())
     assert list(saved) == list(COLUMNS) and saved["gabor_median_deg"] is None

@@ -19,6 +19,8 @@ oracle -- is scored by the same code. World frame, metres (metric scenes only); 
 * ``gabor_median_deg``: median undirected error of the per-view Gabor maps (results/{subject}/
   orientation) against the projected GT directions on GT hair pixels, all views pooled
   (the per-view protocol of benchmarks/bench_orientation_synthetic.py).
+  The details file adds ``orient_projected_median_deg``: beta projected into every view on the same
+  pixels against the same GT (:func:`view_orientation_medians`), the like-for-like 2D figure.
 * ``surface_recall``: share of the GT strand points visible in some view that lie within 5 mm of S;
   ``surface_precision``: share of S's samples (``points.npz``) within 5 mm of a GT strand point.
 
@@ -246,24 +248,94 @@ def orientation_median_deg(hair_grid: SDFGrid, points: np.ndarray, tangents: np.
     return float(np.degrees(np.median(np.arccos(np.clip(cos, 0.0, 1.0)))))
 
 
-def gabor_median_deg(scene, strands, orientation_dir: str | Path, threshold: float = 0.5) -> float:
-    """Median undirected error (deg) of the Gabor maps against the projected GT directions on GT
-    hair pixels, all views pooled (the protocol of benchmarks/bench_orientation_synthetic.py)."""
+def view_orientation_gt(scene, strands, threshold: float = 0.5):
+    """Per view, the pixels and GT of the per-view orientation protocol (benchmarks/
+    bench_orientation_synthetic.py): yields ``(i, gt, sel, depth)`` with ``gt`` (H, W) the projected GT
+    strand angle (rad, ``ANGLE_CONVENTION``, NaN where no visible strand), ``sel`` (H, W) bool the GT
+    hair pixels (mask >= ``threshold``) that have one, ``depth`` (H, W) the GT depth map (camera z, m)."""
     from hairlib.io.images import read_mask
-    from hairlib.preprocess.orientation import load_orientation, strand_orientation_gt, undirected_angle_error
+    from hairlib.preprocess.orientation import strand_orientation_gt
 
-    errs = []
     for i, name in enumerate(scene.names):
-        f = Path(orientation_dir) / f"{name}.npz"
-        if not f.is_file():
-            raise ValueError(f"{f}: missing orientation map (rule orientation)")
-        om = load_orientation(f)
         depth = np.load(Path(scene.root) / "gt" / "depth" / f"{name}.npz")["depth"]
         gt, _, _ = strand_orientation_gt(strands.points, strands.counts, scene.cameras[i], depth)
         sel = (read_mask(scene.hair_mask_paths[i]) >= threshold) & np.isfinite(gt)
-        errs.append(np.degrees(undirected_angle_error(om.angle[sel], gt[sel])))
+        yield i, gt, sel, depth
+
+
+def _pooled_median_deg(errs: list[np.ndarray]) -> float:
     e = np.concatenate(errs) if errs else np.zeros(0)
-    return float(np.median(e)) if len(e) else float("nan")
+    return float(np.degrees(np.median(e))) if len(e) else float("nan")
+
+
+def gabor_median_deg(scene, strands, orientation_dir: str | Path, threshold: float = 0.5) -> float:
+    """Median undirected error (deg) of the Gabor maps against the projected GT directions on GT
+    hair pixels, all views pooled (the protocol of benchmarks/bench_orientation_synthetic.py)."""
+    return view_orientation_medians(scene, strands, orientation_dir, None, threshold)[0]
+
+
+def projected_beta_angles(hair_grid: SDFGrid, camera, rows: np.ndarray, cols: np.ndarray, depth: np.ndarray,
+                          step: float = 1e-3) -> np.ndarray:
+    """Image angle of beta projected into one view at the GT surface point behind each pixel.
+
+    Args:
+        hair_grid: f_hair with ``orientation`` (beta, world frame).
+        camera: the view (``hairlib.io.scene_types.Camera``, OpenCV).
+        rows, cols: (N,) int pixel indices (row = v, col = u; pixel centres at integers).
+        depth: (H, W) GT depth map, camera z in metres; the pixel's point is its back-projection at that z.
+        step: half-length of the world segment along beta that is projected, metres.
+    Returns:
+        (N,) angle in [0, pi), radians, ``ANGLE_CONVENTION`` (the Gabor maps' and L_dir's); NaN where
+        beta projects to (almost) a point.
+    """
+    from hairlib.preprocess.orientation import direction_to_angle
+
+    z = np.asarray(depth, np.float64)[rows, cols]
+    pix = np.stack([cols, rows, np.ones_like(cols)], -1).astype(np.float64)
+    x_cam = (pix @ np.linalg.inv(camera.K).T) * z[:, None]
+    X = (x_cam - camera.t) @ camera.R  # R^T (x_cam - t), row vectors
+    with torch.no_grad():
+        b = hair_grid.beta(torch.as_tensor(X, dtype=torch.float32)).numpy().astype(np.float64)
+    ua, _ = camera.project(X - step * b)
+    ub, _ = camera.project(X + step * b)
+    d = ub - ua
+    ok = np.linalg.norm(d, axis=1) > 1e-6
+    out = np.full(len(X), np.nan)
+    if ok.any():
+        out[ok] = direction_to_angle(d[ok])
+    return out
+
+
+def view_orientation_medians(scene, strands, orientation_dir: str | Path | None, hair_grid: SDFGrid | None,
+                             threshold: float = 0.5) -> tuple[float, float]:
+    """Per-view 2D orientation errors on the same GT hair pixels against the same projected GT, deg,
+    all views pooled: ``(gabor, beta_projected)``.
+
+    ``gabor``: the Gabor maps of ``orientation_dir`` (NaN when None). ``beta_projected``: Stage I's beta
+    projected into each view at the GT surface point behind the pixel (:func:`projected_beta_angles`;
+    NaN without beta), the like-for-like test of "fusion over views helps": the 3D
+    ``orient_median_deg`` of random directions is 60 deg, the 2D error of random angles 45.
+    """
+    from hairlib.preprocess.orientation import load_orientation, undirected_angle_error
+
+    if orientation_dir is None and (hair_grid is None or hair_grid.orientation is None):
+        return float("nan"), float("nan")
+    g_errs, b_errs = [], []
+    for i, gt, sel, depth in view_orientation_gt(scene, strands, threshold):
+        if orientation_dir is not None:
+            f = Path(orientation_dir) / f"{scene.names[i]}.npz"
+            if not f.is_file():
+                raise ValueError(f"{f}: missing orientation map (rule orientation)")
+            g_errs.append(undirected_angle_error(load_orientation(f).angle[sel], gt[sel]))
+        if hair_grid is not None and hair_grid.orientation is not None:
+            s = sel & np.isfinite(depth)
+            r, c = np.nonzero(s)
+            a = projected_beta_angles(hair_grid, scene.cameras[i], r, c, depth)
+            ok = np.isfinite(a)
+            b_errs.append(undirected_angle_error(a[ok], gt[r[ok], c[ok]]))
+    gabor = _pooled_median_deg(g_errs) if orientation_dir is not None else float("nan")
+    beta = _pooled_median_deg(b_errs) if b_errs else float("nan")
+    return gabor, beta
 
 
 # ---------------------------------------------------------------- one subject
@@ -344,7 +416,7 @@ def evaluate_coarse_details(coarse_dir: str | Path, surface_dir: str | Path, sce
     dp, _ = tree.query(s_points, distance_upper_bound=st.near_surface_mm * 1e-3 * 1.01)
     precision = float((dp <= st.near_surface_mm * 1e-3).mean())
     t_surf = time.perf_counter()
-    gabor = gabor_median_deg(scene, strands, orientation_dir, st.mask_threshold) if orientation_dir else float("nan")
+    gabor, beta_2d = view_orientation_medians(scene, strands, orientation_dir, hair_grid, st.mask_threshold)
     t_gab = time.perf_counter()
 
     metrics = dict(zip(COLUMNS, (subject, hiou, biou, chamfer, cov, tight, orient, gabor, recall, precision)))
@@ -352,6 +424,7 @@ def evaluate_coarse_details(coarse_dir: str | Path, surface_dir: str | Path, sce
                "gt_points": int(len(Ps)), "gt_points_visible": int(vis.sum()), "gt_points_near_S": int(near.sum()),
                "surface_recall_depthmap": recall_depthmap, "gt_points_visible_depthmap": int(vis_depth.sum()),
                "surface_samples": int(len(s_points)), "orientation_field": hair_grid.orientation is not None,
+               "orient_projected_median_deg": beta_2d,
                "gabor_maps": str(orientation_dir) if orientation_dir else None,
                "settings": {k: getattr(st, k) for k in st.__dataclass_fields__},
                "seconds": {"iou": round(t_iou - t0, 2), "bust": round(t_bust - t_iou, 2),

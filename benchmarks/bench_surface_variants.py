@@ -61,6 +61,7 @@ VARIANTS: list[tuple[str, dict]] = [
     ("min_views 0, any, eps 1, cluster 40k", {"min_views": 0, "keep_faces": "any", "occlusion_eps": 1.0,
                                               "remesh": "cluster", "target_vertices": 40_000}),
     ("min_views 2, any, eps 1, none", {"min_views": 2, "keep_faces": "any", "occlusion_eps": 1.0, "remesh": "none"}),
+    ("min_views 0, any, eps 1.5, none", {"min_views": 0, "keep_faces": "any", "occlusion_eps": 1.5, "remesh": "none"}),
 ]
 
 

@@ -31,8 +31,9 @@ def main() -> None:
 
     import torch
 
-    from hairlib.coarse.evaluate import (EvalSettings, orientation_median_deg, strand_points_tangents,
-                                         view_orientation_medians)
+    from hairlib.coarse.evaluate import (EvalSettings, orientation_median_deg, projected_beta_angles,
+                                         strand_points_tangents, view_orientation_gt)
+    from hairlib.preprocess.orientation import load_orientation, undirected_angle_error
     from hairlib.coarse.grids import SDFGrid, load_grid
     from hairlib.io.scene import load_scene
     from hairlib.io.strands import read_strands
@@ -44,14 +45,23 @@ def main() -> None:
     scene = load_scene(R / "scene")
     strands = read_strands(scene.gt_strands)
     grid = load_grid(R / "coarse" / "hair_sdf.npz")
-    gabor, beta_2d = view_orientation_medians(scene, strands, R / "orientation", grid, st.mask_threshold)
-
     # chance levels on the same support: beta replaced by seeded random unit vectors per voxel
     rng = np.random.default_rng(st.seed)
     v = rng.normal(size=tuple(grid.sdf.shape) + (3,))
     v /= np.linalg.norm(v, axis=-1, keepdims=True)
     rand = SDFGrid(grid.sdf, grid.bbox_min, grid.bbox_max, torch.as_tensor(v, dtype=torch.float32))
-    _, rand_2d = view_orientation_medians(scene, strands, None, rand, st.mask_threshold)
+
+    # one pass over the views (the projected GT is the costly part), the three estimates on its pixels
+    errs: dict[str, list[np.ndarray]] = {"gabor": [], "beta": [], "random": []}
+    for i, gt, sel, depth in view_orientation_gt(scene, strands, st.mask_threshold):
+        errs["gabor"].append(undirected_angle_error(
+            load_orientation(R / "orientation" / f"{scene.names[i]}.npz").angle[sel], gt[sel]))
+        r, c = np.nonzero(sel & np.isfinite(depth))
+        for key, g in (("beta", grid), ("random", rand)):
+            ang = projected_beta_angles(g, scene.cameras[i], r, c, depth)
+            ok = np.isfinite(ang)
+            errs[key].append(undirected_angle_error(ang[ok], gt[r[ok], c[ok]]))
+    gabor, beta_2d, rand_2d = (float(np.degrees(np.median(np.concatenate(errs[k])))) for k in ("gabor", "beta", "random"))
 
     P, T = strand_points_tangents(strands, st.point_spacing)
     sub = rng.choice(len(P), min(st.max_gt_points, len(P)), replace=False)

@@ -108,8 +108,12 @@ class FineConfig:
     """Adam learning rate (1e-3 in the paper; 3e-4 in preview, where 1e-3 made the straight fit oscillate
     and F(3/30) was 18.8 / 29.4 against 28.2 / 33.4 with 3e-4 on the straight / curly subjects:
     benchmarks/reports/make_run_preview_fc1ec0c/README.md)."""
-    milestones: tuple[int, ...] = (200, 300, 400)
-    """MultiStepLR milestones (the paper's 40k/60k/80k of 100k, scaled)."""
+    milestones: tuple[int, ...] = ()
+    """MultiStepLR milestones: the paper's 40k / 60k / 80k of 100k in ``paper``; none in preview, whose
+    500 steps end long before the fit converges (L_chm still halves every 50 steps at step 300), so a
+    decay only stops it early. The scaled 200 / 300 / 400 left the straight ``geom`` fit at F(3/30)
+    55.8 where no decay reaches 75.4, same seed (benchmarks/reports/fine_ablation/README.md, "No
+    learning-rate decay in preview")."""
     gamma: float = 0.5
     chamfer_points: int = 10_000
     """K points of S per iteration for L_chm."""

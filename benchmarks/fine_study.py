@@ -92,7 +92,7 @@ def main() -> None:
     from hairlib.coarse.grids import load_grid
     from hairlib.fine.config import BASELINES, PROFILES, method_config
     from hairlib.fine.decode import load_fitted_head
-    from hairlib.fine.export import decode_texture_strands, texel_roots, trim_inside_bust
+    from hairlib.fine.export import cut_for_export, decode_texture_strands, texel_roots
     from hairlib.fine.trainer import train_fine
     from hairlib.geometry.rays import bounding_sphere
     from hairlib.head import scene_to_metres
@@ -156,10 +156,11 @@ def main() -> None:
         with torch.no_grad():
             Zg, _ = model.textures()
             arr = decode_texture_strands(Zg, decoder, ex_roots, cfg.export_strands, cfg.seed).cpu().numpy()
-        strands = trim_inside_bust(arr, f_bust, cfg.bust_trim_depth)
+        strands, length_info = cut_for_export(arr, f_bust, f_hair, ex_roots.points.cpu().numpy(), cfg)
         row = {"step": stop, "fit_seconds": round(fit_s, 1), "final_terms": summary["final"],
                "strand_length_m": round(float(np.linalg.norm(arr[:, 1:] - arr[:, :-1], axis=-1).sum(1).mean()), 4),
-               "abs_cos_beta": round(beta_alignment(arr, f_hair), 3), **score_row(strands, gt, a.subject, a.method)}
+               "abs_cos_beta": round(beta_alignment(arr, f_hair), 3), **length_info,
+               **score_row(strands, gt, a.subject, a.method)}
         rows.append(row)
         print(json.dumps(row), flush=True)
         (a.out / "study.json").write_text(json.dumps(report, indent=2) + "\n")

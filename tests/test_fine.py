@@ -224,6 +224,25 @@ def test_trim_inside_bust() -> None:
     assert float(bust.query(torch.as_tensor(out.points)).min()) >= -0.002
 
 
+def test_trim_to_length_cuts_at_the_arc_length() -> None:
+    from hairlib.fine.export import trim_to_length
+    from hairlib.io.strands import strand_lengths
+    from hairlib.io.strandset import StrandSet
+
+    x = np.arange(11, dtype=np.float32) * 0.01  # 10 segments of 1 cm along x
+    long = np.stack([x, np.zeros_like(x), np.zeros_like(x)], -1)
+    short = long[:4].copy()  # 3 cm
+    out, n_cut = trim_to_length(StrandSet.from_list([long, short]), 0.045)
+    assert n_cut == 1
+    np.testing.assert_allclose(strand_lengths(out), [0.045, 0.03], atol=1e-6)
+    np.testing.assert_allclose(out.strand(0)[-1], [0.045, 0.0, 0.0], atol=1e-6)  # interpolated end point
+    assert len(out.strand(0)) == 6 and np.array_equal(out.strand(1), short)
+    on_point, n = trim_to_length(StrandSet.from_list([long]), 0.05)  # the cut falls on a point: no extra point
+    assert n == 1 and len(on_point.strand(0)) == 6
+    with pytest.raises(ValueError, match="max_length"):
+        trim_to_length(StrandSet.from_list([long]), 0.0)
+
+
 def _toy_inputs(head, cfg: FineConfig, bad: bool = False):
     from hairlib.fine.trainer import FineInputs
     from hairlib.prior.textures import scalp_grid_full

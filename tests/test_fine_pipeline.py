@@ -55,6 +55,7 @@ def test_fine_outputs(subject, method) -> None:
     assert m["strands"]["max_depth_inside_bust_m"] <= 0.002 + 2e-4  # trimmed (trilinear grid)
     ss = read_strands(out / "strands.hair")
     assert ss.num_strands == m["strands"]["num_strands"]
+    assert m["strands"]["max_length_m"] <= m["strands"]["export_max_length_m"] + 1e-6  # cut at l_max
     if method != "field_trace":
         assert m["strands"]["max_root_distance_to_scalp_m"] < 0.003  # rooted on the scalp texels
     cfg = json.loads((out / "config.json").read_text())

@@ -1,5 +1,6 @@
 """Final strands of Stage II: one strand per scalp texel of Z_geom (up to ``export_strands``), in metres,
-trimmed where they enter the bust, written as ``.hair``, ``.ply`` and ``.usdc``."""
+trimmed where they enter the bust and cut at the longest strand the hair volume makes plausible,
+written as ``.hair``, ``.ply`` and ``.usdc``."""
 
 from __future__ import annotations
 
@@ -55,6 +56,59 @@ def trim_inside_bust(strands: np.ndarray, f_bust: SDFGrid | None, depth: float) 
     first = np.where(inside.any(1), inside.argmax(1), arr.shape[1])
     keep = first >= 2
     return StrandSet.from_list([arr[i, : first[i]] for i in np.flatnonzero(keep)])
+
+
+def trim_to_length(strands: StrandSet, max_length: float) -> tuple[StrandSet, int]:
+    """Cut every strand of ``strands`` (metres) at arc length ``max_length`` metres from its root: the
+    points up to it are kept and a last point is interpolated on the segment that crosses it.
+
+    Returns:
+        the cut strands (order kept) and how many were cut.
+    """
+    if not max_length > 0:
+        raise ValueError(f"fine/export.py: max_length must be > 0, got {max_length}")
+    out, cut = [], 0
+    for i in range(strands.num_strands):
+        p = np.asarray(strands.strand(i), np.float32)
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        if s[-1] <= max_length:
+            out.append(p)
+            continue
+        k = int(np.searchsorted(s, max_length, side="right"))  # s[k-1] <= max_length < s[k]
+        rest = max_length - s[k - 1]
+        if rest <= 1e-7:  # the cut falls on point k-1 (to float32 rounding): no second point there
+            out.append(p[:k])
+        else:
+            end = p[k - 1] + (rest / max(seg[k - 1], 1e-12)) * (p[k] - p[k - 1])
+            out.append(np.concatenate([p[:k], end[None]], 0))
+        cut += 1
+    return StrandSet.from_list(out), cut
+
+
+def cut_for_export(strands: np.ndarray, f_bust: SDFGrid | None, f_hair: SDFGrid, root_points: np.ndarray,
+                   cfg) -> tuple[StrandSet, dict]:
+    """The rule's cuts of decoded (N, L, 3) metre strands: before the first point deeper than
+    ``cfg.bust_trim_depth`` inside f_bust (:func:`trim_inside_bust`), then, with ``cfg.length_trim``,
+    at the plausible maximum length of f_hair's volume seen from the (M, 3) metre scalp
+    ``root_points`` (:func:`trim_to_length`).
+
+    Returns:
+        the strands and ``{"export_max_length_m", "strands_cut_at_max_length"}`` (empty without the cut).
+    Raises:
+        ValueError: no strand is left after the bust cut.
+    """
+    from .losses import plausible_max_length
+
+    out = trim_inside_bust(strands, f_bust, cfg.bust_trim_depth)
+    if out.num_strands == 0:
+        raise ValueError("fine export: no strand left after trimming inside the bust")
+    info: dict = {}
+    if cfg.length_trim:
+        l_max = plausible_max_length(f_hair, np.asarray(root_points), cfg.max_length_factor, cfg.extent_quantile)
+        out, n_cut = trim_to_length(out, l_max)
+        info = {"export_max_length_m": l_max, "strands_cut_at_max_length": n_cut}
+    return out, info
 
 
 def write_strand_files(out_dir: str | Path, strands: StrandSet) -> dict[str, Path]:

@@ -168,8 +168,7 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
     f = scene_to_metres(head_dir)
     unit = float(bounding_sphere(scene.scale_mat)[1]) * f
     from ..fine.decode import load_fitted_head
-    from ..fine.export import (decode_texture_strands, strand_stats, texel_roots, trim_inside_bust,
-                               write_strand_files)
+    from ..fine.export import cut_for_export, decode_texture_strands, strand_stats, texel_roots, write_strand_files
 
     head, verts = load_fitted_head(head_dir)
     f_hair = load_grid(coarse_dir / "hair_sdf.npz", dev)
@@ -225,12 +224,16 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
             last = sorted((run / "checkpoints").glob("ckpt_step*.pt"), key=lambda p: int(p.stem[9:]))
             if last:
                 shutil.copy2(last[-1], tmp / "checkpoints" / last[-1].name)
-        strands = trim_inside_bust(arr, f_bust, cfg.bust_trim_depth)
-        if strands.num_strands == 0:
-            raise ValueError(f"fine method {method!r}: no strand left after trimming inside the bust")
+        try:
+            strands, length_info = cut_for_export(arr, f_bust, f_hair, ex_roots.points.cpu().numpy(), cfg)
+        except ValueError as exc:
+            raise ValueError(f"fine method {method!r}: {exc}") from exc
+        if length_info:
+            log.info("fine %s: %d of %d strands cut at the plausible maximum length %.4f m", method,
+                     length_info["strands_cut_at_max_length"], strands.num_strands, length_info["export_max_length_m"])
         write_strand_files(tmp, strands)
         scalp_pts = scalp_grid_full(head, verts, 256).points
-        stats = strand_stats(strands, f_bust, scalp_pts[np.isfinite(scalp_pts[..., 0])])
+        stats = {**strand_stats(strands, f_bust, scalp_pts[np.isfinite(scalp_pts[..., 0])]), **length_info}
         _preview(tmp / "renders" / "strands_on_views.png", strands, scene)
         write_config(cfg, tmp / "config.json")
         metrics = {"method": method, "unit_m": unit, "device": str(dev), "mask_source": cfg.mask_source,

@@ -237,6 +237,8 @@ def test_trim_to_length_cuts_at_the_arc_length() -> None:
     np.testing.assert_allclose(strand_lengths(out), [0.045, 0.03], atol=1e-6)
     np.testing.assert_allclose(out.strand(0)[-1], [0.045, 0.0, 0.0], atol=1e-6)  # interpolated end point
     assert len(out.strand(0)) == 6 and np.array_equal(out.strand(1), short)
+    again, n_again = trim_to_length(out, 0.045)  # idempotent: cut strands are not cut again
+    assert n_again == 0 and np.array_equal(again.points, out.points)
     on_point, n = trim_to_length(StrandSet.from_list([long]), 0.05)  # the cut falls on a point: no extra point
     assert n == 1 and len(on_point.strand(0)) == 6
     with pytest.raises(ValueError, match="max_length"):

@@ -72,7 +72,7 @@ def trim_to_length(strands: StrandSet, max_length: float) -> tuple[StrandSet, in
         p = np.asarray(strands.strand(i), np.float32)
         seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
         s = np.concatenate([[0.0], np.cumsum(seg)])
-        if s[-1] <= max_length:
+        if s[-1] <= max_length + 1e-7:  # within float32 rounding of l_max: a strand cut before stays whole
             out.append(p)
             continue
         k = int(np.searchsorted(s, max_length, side="right"))  # s[k-1] <= max_length < s[k]

@@ -152,8 +152,8 @@ class FineConfig:
     """exported strands (every method, baselines too) are cut at the longest strand the hair volume
     makes plausible: ``max_length_factor`` x the ``extent_quantile`` extent of f_hair from the scalp
     texels (:func:`hairlib.fine.losses.plausible_max_length`). L_len only penalises strands beyond it;
-    in the 6fb461e-24ef777 make runs 7 % of the straight and 14 % of the curly fit's strands ended 3-4
-    mm past it on average (benchmarks/reports/fine_ablation/README.md, "Strands cut at l_max")."""
+    the 24ef777 make run's fits had 6 % (straight) and 14 % (curly) of their strands beyond it, its
+    ``prior_sample`` 95 % on the curly subject (benchmarks/reports/make_run_preview_4035f9a/README.md)."""
     compile_decoder: bool = True
     """run the frozen strand decoder G of the training iterations through ``torch.compile`` (export
     decodes eagerly). At preview on the 2-core CPU: 1.82 / 2.14 s per iteration against 2.22 / 2.42

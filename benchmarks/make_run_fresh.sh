@@ -7,9 +7,5 @@ src=${1:?source repository}; dst=${2:?clone folder (must not exist)}
 rm -rf "$dst"
 git clone -q "$src" "$dst" || exit 1
 git -C "$dst" rev-parse --short HEAD > "$dst.commit"
-date -u +%Y-%m-%dT%H:%M:%S+00:00 > "$dst.start"
-head -1 /proc/stat > "$dst.stat_start"
-( cd "$dst" && make run ) > "$dst.log" 2>&1
-echo $? > "$dst.rc"
-head -1 /proc/stat > "$dst.stat_end"
-date -u +%Y-%m-%dT%H:%M:%S+00:00 > "$dst.end"
+. "$(dirname "$0")/_make_run_stamps.sh"
+stamped_make_run "$dst" "$dst"

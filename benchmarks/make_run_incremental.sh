@@ -11,9 +11,5 @@ test -d "$run/results" || { echo "error: $run has no results/ (run make_run_fres
 git -C "$run" pull -q --ff-only "$src" HEAD || exit 1
 git -C "$run" rev-parse --short HEAD > "$stamps.commit"
 ( cd "$run" && .venv/bin/snakemake -n --cores 2 --configfile config.yaml ) > "$stamps.dryrun" 2>&1
-date -u +%Y-%m-%dT%H:%M:%S+00:00 > "$stamps.start"
-head -1 /proc/stat > "$stamps.stat_start"
-( cd "$run" && make run ) > "$stamps.log" 2>&1
-echo $? > "$stamps.rc"
-head -1 /proc/stat > "$stamps.stat_end"
-date -u +%Y-%m-%dT%H:%M:%S+00:00 > "$stamps.end"
+. "$(dirname "$0")/_make_run_stamps.sh"
+stamped_make_run "$run" "$stamps"

@@ -35,8 +35,7 @@ def main() -> None:
     from hairlib.coarse.grids import load_grid
     from hairlib.fine.config import PROFILES
     from hairlib.fine.decode import load_fitted_head
-    from hairlib.fine.export import texel_roots, trim_to_length
-    from hairlib.fine.losses import plausible_max_length
+    from hairlib.fine.export import export_max_length, texel_roots, trim_to_length
     from hairlib.io.strands import read_strands
     from hairlib.pipeline.evaluate import find_gt_strands
 
@@ -45,7 +44,7 @@ def main() -> None:
     head, verts = load_fitted_head(a.subject_dir / "head")
     roots = texel_roots(head, verts, cfg.texture_resolution).points.numpy()
     f_hair = load_grid(a.subject_dir / "coarse" / "hair_sdf.npz")
-    l_max = plausible_max_length(f_hair, roots, cfg.max_length_factor, cfg.extent_quantile)
+    l_max = export_max_length(f_hair, roots, cfg)
     cut, n_cut = trim_to_length(s, l_max)
     row = {"step": None, "export_max_length_m": l_max, "strands_cut_at_max_length": n_cut,
            "strands": int(s.num_strands), "points_before": int(s.counts.sum()), "points_after": int(cut.counts.sum()),

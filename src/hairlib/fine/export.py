@@ -86,6 +86,14 @@ def trim_to_length(strands: StrandSet, max_length: float) -> tuple[StrandSet, in
     return StrandSet.from_list(out), cut
 
 
+def export_max_length(f_hair: SDFGrid, root_points: np.ndarray, cfg) -> float:
+    """l_max of the export's length cut (metres): ``cfg.max_length_factor`` x the ``cfg.extent_quantile``
+    extent of f_hair from the (M, 3) metre scalp ``root_points`` (:func:`hairlib.fine.losses.plausible_max_length`)."""
+    from .losses import plausible_max_length
+
+    return plausible_max_length(f_hair, np.asarray(root_points), cfg.max_length_factor, cfg.extent_quantile)
+
+
 def cut_for_export(strands: np.ndarray, f_bust: SDFGrid | None, f_hair: SDFGrid, root_points: np.ndarray,
                    cfg) -> tuple[StrandSet, dict]:
     """The rule's cuts of decoded (N, L, 3) metre strands: before the first point deeper than
@@ -98,14 +106,12 @@ def cut_for_export(strands: np.ndarray, f_bust: SDFGrid | None, f_hair: SDFGrid,
     Raises:
         ValueError: no strand is left after the bust cut.
     """
-    from .losses import plausible_max_length
-
     out = trim_inside_bust(strands, f_bust, cfg.bust_trim_depth)
     if out.num_strands == 0:
         raise ValueError("fine export: no strand left after trimming inside the bust")
     info: dict = {}
     if cfg.length_trim:
-        l_max = plausible_max_length(f_hair, np.asarray(root_points), cfg.max_length_factor, cfg.extent_quantile)
+        l_max = export_max_length(f_hair, root_points, cfg)
         out, n_cut = trim_to_length(out, l_max)
         info = {"export_max_length_m": l_max, "strands_cut_at_max_length": n_cut}
     return out, info

@@ -29,14 +29,15 @@ def subject(tmp_path_factory):
     return root
 
 
-def _run(subject, method: str, **kw):
+def _run(subject, method: str, folder: str = "fine", **kw):
     from hairlib.pipeline.fine import fine
 
     torch.set_num_threads(1)
+    kw = {"export_strands": 300, **kw}
     cfg = dataclasses.replace(PROFILES["test"], iterations=3, checkpoint_every=2, log_every=1, num_roots=1000,
-                              strands_per_iter=50, export_strands=300, render_strands=50, render_resolution=96,
+                              strands_per_iter=50, render_strands=50, render_resolution=96,
                               strand_width=0.004, **kw)  # wide ribbons on 5 mm pixels: some cover a pixel
-    out = subject / "fine" / method
+    out = subject / folder / method
     fine(subject / "scene", subject / "coarse", subject / "surface", subject / "head", subject / "vae.pt",
          subject / "diffusion.pt", out, method=method, cfg=cfg, device="cpu", masks_dir=subject / "masks")
     return out
@@ -98,3 +99,38 @@ def test_unknown_method_and_missing_surface(subject, tmp_path) -> None:
              None, tmp_path / "x", method="nope", cfg=PROFILES["test"], device="cpu")
     with pytest.raises(ValueError, match="points.npz"):
         load_surface_points(tmp_path)
+
+
+def test_export_only_change_reexports_without_training(subject) -> None:
+    """Exact reruns: a change to an export-only field (hairlib.fine.config.EXPORT_ONLY_FIELDS) reuses the
+    finished training run (no step taken) and exports anew; a training field starts a new run."""
+    def training(out):
+        return json.loads((out / "metrics.json").read_text())["training"]
+
+    out = _run(subject, "geom", folder="rerun")
+    assert training(out)["resumed_from"] == 0 and training(out)["steps"] == 3
+    out = _run(subject, "geom", folder="rerun", export_strands=120, length_trim=False)
+    t = training(out)
+    assert t["resumed_from"] == 3 and t["steps"] == 3  # the finished run, not retrained
+    m = json.loads((out / "metrics.json").read_text())["strands"]
+    assert m["num_strands"] == 120 and "export_max_length_m" not in m  # exported with the new fields
+    assert len(list((subject / "rerun" / "runs").glob("geom-*"))) == 1
+    out = _run(subject, "geom", folder="rerun", lr=1e-4)
+    assert training(out)["resumed_from"] == 0
+    assert len(list((subject / "rerun" / "runs").glob("geom-*"))) == 2
+
+
+def test_run_key_counts_training_inputs_not_export(subject, monkeypatch) -> None:
+    import hairlib.provenance
+    from hairlib.pipeline.fine import _run_key
+
+    cfg = PROFILES["test"]
+    files = [subject / "vae.pt", subject / "coarse" / "hair_sdf.npz", subject / "masks" / "hair"]
+    key = _run_key(cfg, "geom", files)
+    assert _run_key(dataclasses.replace(cfg, export_strands=7, bust_trim_depth=0.01, length_trim=False), "geom",
+                    files) == key
+    assert _run_key(dataclasses.replace(cfg, lr=cfg.lr * 2), "geom", files) != key
+    assert _run_key(cfg, "fine", files) != key
+    assert _run_key(cfg, "geom", files[:2]) != key  # the masks folder's contents count
+    monkeypatch.setattr(hairlib.provenance, "entry_hash", lambda entry: "other code")
+    assert _run_key(cfg, "geom", files) != key  # the training code counts

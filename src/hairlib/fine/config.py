@@ -188,6 +188,18 @@ class FineConfig:
             raise ValueError(f"config key 'fine.strands_per_iter': {self.strands_per_iter} > num_roots {self.num_roots}")
 
 
+EXPORT_ONLY_FIELDS: tuple[str, ...] = ("export_strands", "bust_trim_depth", "length_trim")
+"""FineConfig fields read only after training, when the strands are decoded and exported: they are not
+part of the training run's key, so changing one re-exports from the finished checkpoint."""
+
+
+def training_config(cfg: FineConfig) -> FineConfig:
+    """``cfg`` with the :data:`EXPORT_ONLY_FIELDS` set to the preview defaults: the config a training
+    run's key and checkpoints record, so two configs that differ only in how they export share one run."""
+    default = FineConfig()
+    return dataclasses.replace(cfg, **{k: getattr(default, k) for k in EXPORT_ONLY_FIELDS})
+
+
 PROFILES = {
     "test": FineConfig(texture_resolution=64, unet_width=8, unet_levels=2, unet_input_resolution=32,
                        num_roots=4000, strands_per_iter=200, iterations=30, milestones=(12, 18, 24),

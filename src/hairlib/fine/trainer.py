@@ -23,7 +23,7 @@ from hairlib.coarse.grids import SDFGrid
 from hairlib.prior.training import CheckpointManager, CurveLogger, LossGuard, TrainingDiverged
 from hairlib.stage_config import config_dict
 
-from .config import FineConfig, uses_render
+from .config import FineConfig, training_config, uses_render
 from .decode import ScalpRoots, StrandDecoder, even_root_indices
 from .losses import SurfaceIndex, loss_chamfer, loss_code, loss_length, loss_orient, loss_prior, loss_vol
 from .texture import TextureUNet, sample_texture
@@ -166,7 +166,7 @@ def train_fine(inputs: FineInputs, decoder: StrandDecoder, cfg: FineConfig, run_
     if resume:
         state = ckpt.resume(model=model, optimizer=opt, scheduler=sched, generators={"fine": gen})
         if state is not None:
-            if state["config"] and state["config"] != config_dict(cfg):
+            if state["config"] and state["config"] != config_dict(training_config(cfg)):
                 raise ValueError(f"{state['path']}: checkpoint of a different config; delete {run} to start afresh")
             start = int(state["step"])
             guard.load_state_dict(state["extra"].get("guard", {}))
@@ -196,7 +196,7 @@ def train_fine(inputs: FineInputs, decoder: StrandDecoder, cfg: FineConfig, run_
             curves.log(done, {**values, **info}, opt.param_groups[0]["lr"])
             log.info("fine step %d/%d: %s", done, cfg.iterations, ", ".join(f"{k}={v:.4g}" for k, v in values.items()))
         if ckpt.due(done) or done == cfg.iterations:
-            ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=config_dict(cfg),
+            ckpt.save(done, model=model, optimizer=opt, scheduler=sched, config=config_dict(training_config(cfg)),
                       generators={"fine": gen}, extra={"guard": guard.state_dict()})
     seconds = time.perf_counter() - t0
     steps_run = done - start

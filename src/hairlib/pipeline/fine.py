@@ -32,14 +32,40 @@ def load_surface_points(surface_dir: str | Path) -> np.ndarray:
 
 
 def _run_key(cfg, method: str, inputs: list[Path]) -> str:
+    """The key of a training run's folder ``fine/runs/<method>-<key>/``: the method, the training config
+    (:func:`hairlib.fine.config.training_config`: the export-only fields do not count, so changing them
+    re-exports from the finished checkpoint), the code that trains (``build_inputs`` and ``orient_weight``
+    here and the hairlib modules they import, trainer, losses and render loss among them; the export code
+    does not count) and the contents of the ``inputs`` files and folders (missing ones are skipped)."""
+    from ..fine.config import training_config
     from ..prior.training import file_sha256
+    from ..provenance import entry_hash
     from ..stage_config import config_hash
 
-    h = hashlib.sha256(f"{method}|{config_hash(cfg)}".encode())
-    for p in inputs:
-        if p.is_file():
-            h.update(file_sha256(p).encode())
+    code = "|".join(entry_hash(f"hairlib.pipeline.fine:{fn}") for fn in ("build_inputs", "orient_weight"))
+    h = hashlib.sha256(f"{method}|{config_hash(training_config(cfg))}|{code}".encode())
+    for root in inputs:
+        files = sorted(p for p in root.rglob("*") if p.is_file()) if root.is_dir() else [root] if root.is_file() else []
+        for p in files:
+            h.update(f"{p.relative_to(root) if root.is_dir() else p.name}:{file_sha256(p)}".encode())
     return h.hexdigest()[:12]
+
+
+def _training_files(scene_dir: Path, coarse_dir: Path, surface_dir, head_dir: Path, masks_dir, vae_pt, diffusion_pt,
+                    cfg) -> list[Path]:
+    """The files and folders a fit reads (its run key hashes them): the priors, Stage I's grids and S, the
+    head fit, the cameras, and with a render loss the images and its hair masks."""
+    from ..fine.config import uses_render
+
+    files = [Path(vae_pt), Path(diffusion_pt) if diffusion_pt else None, coarse_dir / "hair_sdf.npz",
+             coarse_dir / "bust_sdf.npz", Path(surface_dir) / "points.npz", head_dir / "head.obj", head_dir / "fit.json",
+             head_dir / "transform.json",
+             scene_dir / "cameras.npz"]
+    if uses_render(cfg):
+        from ..fine.render_loss import hair_mask_dir
+
+        files += [scene_dir / "images", hair_mask_dir(cfg, masks_dir, coarse_dir)[0]]
+    return [f for f in files if f is not None]
 
 
 def _preview(path: Path, strands, scene, views: tuple[int, ...] = (0, 4, 8), max_strands: int = 2000) -> None:
@@ -211,8 +237,8 @@ def fine(scene_dir: str | Path, coarse_dir: str | Path, surface_dir: str | Path,
 
             inputs, decoder = build_inputs(scene, coarse_dir, surface_dir, masks_dir, head, verts, f_hair, vae, cfg,
                                            f, unit, dev)
-            key = _run_key(cfg, method, [Path(vae_pt), Path(diffusion_pt or ""), coarse_dir / "hair_sdf.npz",
-                                         Path(surface_dir) / "points.npz"])
+            key = _run_key(cfg, method, _training_files(scene_dir, coarse_dir, surface_dir, head_dir, masks_dir,
+                                                        vae_pt, diffusion_pt, cfg))
             run = out_dir.parent / "runs" / f"{method}-{key}"
             model, summary = train_fine(inputs, decoder, cfg, run, D=D, device=dev)
             with torch.no_grad():
